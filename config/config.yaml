@@ -15,12 +15,13 @@ passive:
   output_steps: 2                       # recorded moment increments per case
   load_steps: 1                         # Newton load steps per increment (auto cut-back)
   tol_force_N: 1.0e-3                   # residual max-norm (moments / 0.01 m)
-  max_iterations: 15
+  max_iterations: 25
   min_step: 0.03125                     # give up (converged = false) below this load increment
   refactor_ratio: 0.2                   # modified Newton: refactorise if the residual falls by less
   contact_stiffness_Pa_per_m: 1.0e+11   # facet penalty per area
   facet_variant: v2_extruded            # v2_extruded | v1_legacy
   sdf_spacing_m: 0.25e-3
+  sdf_margin_m: 5.0e-3                  # SDF grid = contact nodes' box + margin
   sdf_cache_dir: results/passive/sdf_cache
   compression_force_N: 1000.0           # isolated L4/5 IDP check
   benchmark_steps: 5

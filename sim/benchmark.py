@@ -31,7 +31,7 @@ def _t(f, *a, repeat=1, **k):
 
 
 def run(geometry: str | Path, sdf_cache: str | None = None, steps: int = 5, h: float = 0.01,
-        moment_Nm: float = 7.5, follower_N: float = 500.0) -> dict:
+        moment_Nm: float = 7.5, follower_N: float = 500.0, threads: int = 2) -> dict:
     import scipy.sparse.linalg as spla
 
     from preprocessing.passive_model import load_passive_spine
@@ -52,7 +52,8 @@ def run(geometry: str | Path, sdf_cache: str | None = None, steps: int = 5, h: f
     out["total_dofs"] = model.n_rigid + model.n_free_dofs
     out["disc_elements"] = int(sum(b.solid.n_elements for b in model.blocks if b.kind == "disc"))
     out["facet_elements"] = int(sum(b.solid.n_elements for b in model.blocks if b.kind == "facet"))
-    opts = solver.SolverOptions()
+    opts = solver.SolverOptions(threads=threads)
+    out["threads"] = threads
     t0 = time.perf_counter()
     ref, rref = solver.reference_state(model, opts)
     out["reference_solve_s"] = time.perf_counter() - t0
@@ -61,7 +62,8 @@ def run(geometry: str | Path, sdf_cache: str | None = None, steps: int = 5, h: f
     load = LoadCase("flexion+FL", moment_Nm=moment_in_load_frame(model, moment_Nm, "flexion"), follower_N=follower_N)
     out["assembly_residual_tangent_s"], asm = _t(solver.assemble, model, st, load, 0.5, True, repeat=3)
     out["assembly_residual_only_s"], _ = _t(solver.assemble, model, st, load, 0.5, False, repeat=3)
-    out["factorisation_s"], fac = _t(solver.factorise, model, asm, st, repeat=2)
+    out["factorisation_s"], fac = _t(solver.factorise, model, asm, st, threads, repeat=2)
+    out["factorisation_serial_s"], _ = _t(solver.factorise, model, asm, st, 1, repeat=2)
     out["condensed_solve_s"], _ = _t(solver.solve_condensed, model, asm, fac, st, repeat=3)
     # per-block figures
     blocks = []
@@ -69,10 +71,11 @@ def run(geometry: str | Path, sdf_cache: str | None = None, steps: int = 5, h: f
         if blk.solid is None:
             continue
         ta, _ = _t(fe.evaluate, blk.solid, ev.X[:blk.n_fe], True, repeat=2)
-        tf, lu = _t(lambda K: spla.splu(K, permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True}),
-                    ev.Kff.tocsc(), repeat=2)
+        tf, lu = _t(solver.factorise_block, ev.Kff, repeat=2)
+        tc, _ = _t(spla.splu, ev.Kff.tocsc(), repeat=1)
         blocks.append({"block": blk.name, "elements": blk.solid.n_elements, "free_dofs": 3 * blk.n_free,
-                       "fe_evaluate_s": ta, "splu_s": tf, "lu_nnz": int(lu.L.nnz + lu.U.nnz)})
+                       "fe_evaluate_s": ta, "splu_s": tf, "splu_colamd_s": tc,
+                       "lu_nnz": int(lu.L.nnz + lu.U.nnz)})
     out["blocks"] = blocks
     st1 = solver.clone_state(ref)
     o1 = solver.SolverOptions(**{**opts.__dict__, "max_iterations": 1, "tol_force_N": 0.0})
@@ -121,9 +124,10 @@ def main(argv=None) -> int:
     p.add_argument("--geometry", default="resources/vhp_lss/geometry")
     p.add_argument("--sdf-cache", default="results/passive/sdf_cache")
     p.add_argument("--out", default=None, help="write the figures as JSON here")
+    p.add_argument("--threads", type=int, default=2, help="blocks factorised concurrently")
     a = p.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
-    res = run(a.geometry, a.sdf_cache)
+    res = run(a.geometry, a.sdf_cache, threads=a.threads)
     for k, v in res.items():
         if k in ("blocks", "static_residual_histories"):
             continue
@@ -131,7 +135,7 @@ def main(argv=None) -> int:
     print("per block:")
     for b in res["blocks"]:
         print("  {block:12s} elements {elements:5d} free dofs {free_dofs:5d} fe.evaluate {fe_evaluate_s:.3f} s"
-              "  splu {splu_s:.3f} s  nnz(LU) {lu_nnz}".format(**b))
+              "  splu {splu_s:.3f} s (COLAMD {splu_colamd_s:.3f} s)  nnz(LU) {lu_nnz}".format(**b))
     if a.out:
         from preprocessing.fileio import write_json
         write_json(a.out, res)

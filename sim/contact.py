@@ -19,8 +19,8 @@ g < δ = 20 µm and k_i (g − δ/2) beyond, so the contact stiffness does not j
 d is precomputed once per PD mesh on a regular grid in the lower vertebra's body frame (unsigned
 distance by ``trimesh.proximity.closest_point``, sign by the generalised winding number of the
 closed mesh) and interpolated with a uniform quadratic B-spline (C¹: continuous normals) with analytic gradient
-and Hessian. Points outside the
-grid have no contact. With k_A = 1e11 Pa/m a contact pressure of 1 MPa gives 10 µm penetration
+and Hessian; beyond the grid box it is continued linearly (C¹), so a node sliding out of the box
+keeps its contact (the box is the free nodes' bounding box plus ``sdf_margin_m``, 5 mm). With k_A = 1e11 Pa/m a contact pressure of 1 MPa gives 10 µm penetration
 (cartilage layer: E/t = 3.5 MPa/1.5 mm = 2.3e9 Pa/m, i.e. the penalty is ~40× stiffer than the
 layer it compresses).
 """
@@ -130,20 +130,28 @@ class SDFGrid:
     spacing: float
     values: np.ndarray      # (nx, ny, nz)
 
-    def evaluate(self, y: np.ndarray):
-        """Quadratic B-spline (C¹) d, ∇d (n,3), ∇²d (n,3,3) at body-frame points y (n,3); outside: d = +inf.
+    def evaluate(self, y: np.ndarray, extrapolate: bool = True):
+        """Quadratic B-spline (C¹) d, ∇d (n,3), ∇²d (n,3,3) at body-frame points y (n,3).
 
         A uniform quadratic B-spline of the grid values: reproduces linear fields exactly (a planar
         distance function), smooths by O(h²·curvature), and — unlike trilinear interpolation — has a
         continuous gradient, so contact normals do not jump at cell faces (Newton converges).
+
+        Outside the interpolation box [origin + h, origin + (shape − 2) h] the field is continued
+        linearly from the closest box point c: d(y) = d(c) + ∇d(c)·(y − c), which keeps d and ∇d
+        continuous across the box faces (a node that slides out of the box while in contact keeps
+        its force; with "no contact outside" the force would jump and Newton stall). Its gradient is
+        ∇d(c) + P H(c)(y − c) and its Hessian H P + P H − P H P, with P selecting the axes along which
+        y is inside (the spline's third derivatives are left out: exact for fields up to quadratic). ``extrapolate=False``: d = +inf outside (used while building the grid).
         """
         y = np.atleast_2d(y)
         s = (y - self.origin) / self.spacing
         shape = np.array(self.values.shape)
-        i = np.rint(s).astype(np.int64)
-        inside = np.all((i >= 1) & (i <= shape - 2), axis=1)
-        i = np.clip(i, 1, shape - 2)
-        t = np.where(inside[:, None], s - i, 0.0)                     # in [-0.5, 0.5]
+        sc = np.clip(s, 1.0, shape - 2.0)
+        ex = s - sc                                                    # (n,3) grid units, 0 inside
+        outside = np.any(ex != 0.0, axis=1)
+        i = np.clip(np.rint(sc).astype(np.int64), 1, shape - 2)
+        t = sc - i                                                     # in [-0.5, 0.5]
         w = np.stack([(0.5 - t) ** 2 / 2, 0.75 - t ** 2, (0.5 + t) ** 2 / 2], axis=2)     # (n,3 axes,3)
         dw = np.stack([-(0.5 - t), -2 * t, 0.5 + t], axis=2)
         ddw = np.broadcast_to(np.array([1.0, -2.0, 1.0]), w.shape)
@@ -165,10 +173,25 @@ class SDFGrid:
         H[:, 0, 2] = H[:, 2, 0] = e(dx, wy, dz)
         H[:, 1, 2] = H[:, 2, 1] = e(wx, dy, dz)
         H /= self.spacing ** 2
-        inside &= np.isfinite(d)
-        d = np.where(inside, d, np.inf)
-        g[~inside] = 0.0
-        H[~inside] = 0.0
+        if np.any(outside):
+            o = np.flatnonzero(outside)
+            if not extrapolate:
+                d[o] = np.inf
+                g[o] = 0.0
+                H[o] = 0.0
+            else:
+                r = ex[o] * self.spacing                               # y − c [m]
+                Hc = H[o]
+                Pm = (ex[o] == 0.0).astype(float)                      # 1 on the axes inside the box
+                d[o] += np.einsum("ni,ni->n", g[o], r)
+                g[o] += Pm * np.einsum("nij,nj->ni", Hc, r)
+                HP = Hc * Pm[:, None, :]
+                H[o] = HP + np.swapaxes(HP, 1, 2) - Pm[:, :, None] * HP
+        bad = ~np.isfinite(d)
+        if np.any(bad):
+            d[bad] = np.inf
+            g[bad] = 0.0
+            H[bad] = 0.0
         return d, g, H
 
 
@@ -197,7 +220,7 @@ def build_sdf(mesh, lo: np.ndarray, hi: np.ndarray, spacing: float, offset: np.n
     coarse_axes = [lo_c[k] + step * spacing * np.arange(nc[k]) for k in range(3)]
     Pc = np.stack(np.meshgrid(*coarse_axes, indexing="ij"), axis=-1).reshape(-1, 3) + offset
     coarse = SDFGrid(lo_c, step * spacing, _signed_distance(mesh, Pc).reshape(tuple(nc)))
-    sd, _, _ = coarse.evaluate(P - offset)
+    sd, _, _ = coarse.evaluate(P - offset, extrapolate=False)
     band = ~np.isfinite(sd) | (np.abs(sd) < 1.0e-3 + step * spacing)
     sd[band] = _signed_distance(mesh, P[band])
     sd = sd.reshape(tuple(n))

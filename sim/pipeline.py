@@ -4,6 +4,7 @@ from __future__ import annotations
 import json
 import logging
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from preprocessing.fileio import atomic_path, write_json
@@ -23,12 +24,14 @@ def options_from_config(cfg: dict):
     so = SpineOptions(facet_variant=cfg.get("facet_variant", "v2_extruded"),
                       contact_stiffness_Pa_per_m=float(cfg.get("contact_stiffness_Pa_per_m", 1e11)),
                       sdf_spacing_m=float(cfg.get("sdf_spacing_m", 0.25e-3)),
+                      sdf_margin_m=float(cfg.get("sdf_margin_m", 5.0e-3)),
                       sdf_cache_dir=cfg.get("sdf_cache_dir"))
     opts = SolverOptions(tol_force_N=float(cfg.get("tol_force_N", 1e-3)),
                          max_iterations=int(cfg.get("max_iterations", 25)),
                          load_steps=int(cfg.get("load_steps", 2)),
                          refactor_ratio=float(cfg.get("refactor_ratio", 0.2)),
-                         min_step=float(cfg.get("min_step", 1.0 / 256)))
+                         min_step=float(cfg.get("min_step", 1.0 / 256)),
+                         threads=max(1, int(cfg.get("threads", 2))))
     return so, opts
 
 
@@ -45,6 +48,7 @@ def run_rom_stage(record, cfg: dict, out: dict, reference_table: str | Path | No
     from .spine import build_spine_model
 
     so, opts = options_from_config(cfg)
+    workers = int(cfg.get("workers", 1))
     t0 = time.perf_counter()
     model = build_spine_model(load_passive_spine(_geometry(record)), so)
     ref, rres = reference_state(model, opts)
@@ -52,8 +56,10 @@ def run_rom_stage(record, cfg: dict, out: dict, reference_table: str | Path | No
     cases = default_cases(float(cfg.get("moment_Nm", 7.5)), float(cfg.get("follower_N", 500.0)),
                           bool(cfg.get("combined_modes", True)))
     bar = tqdm(total=len(cases), desc="ROM cases")
-    rom = run_rom(model, ref, cases, opts, int(cfg.get("output_steps", 5)), progress=lambda c: bar.update(1),
-                  workers=int(cfg.get("workers", 1)), partial=Path(out["rom"]).with_suffix(".partial.csv"))
+    # the rule's threads go to parallel cases first, what is left to concurrent block factorisations
+    case_opts = replace(opts, threads=max(1, opts.threads // max(workers, 1)))
+    rom = run_rom(model, ref, cases, case_opts, int(cfg.get("output_steps", 5)), progress=lambda c: bar.update(1),
+                  workers=workers, partial=Path(out["rom"]).with_suffix(".partial.csv"))
     bar.close()
     with atomic_path(out["rom"]) as tmp:
         rom.to_csv(tmp, index=False, float_format="%.6g")
@@ -109,6 +115,7 @@ def run_checks_stage(record, cfg: dict, out_path) -> None:
 def run_benchmark_stage(record, cfg: dict, out_path) -> None:
     from .benchmark import run
 
-    res = run(_geometry(record), cfg.get("sdf_cache_dir"), steps=int(cfg.get("benchmark_steps", 5)))
+    res = run(_geometry(record), cfg.get("sdf_cache_dir"), steps=int(cfg.get("benchmark_steps", 5)),
+              threads=max(1, int(cfg.get("threads", 2))))
     write_json(out_path, res)
     log.info("benchmark: %s", json.dumps({k: v for k, v in res.items() if isinstance(v, (int, float))}))

@@ -65,8 +65,9 @@ class SolverOptions:
     max_rotation_rad: float = 0.1
     max_translation_m: float = 1.0e-2
     predictor: bool = False
-    overshoot: float = 0.5      # secant line search only if G(1) < -overshoot·G(0)
+    overshoot: float = 0.5      # line search: accept α when G(α) ≥ −overshoot·G(0) (full step) or |G(α)| ≤ overshoot·G(0)
     alpha_rayleigh: float = 2.0          # mass damping on FE nodes [1/s], spec §3.7
+    threads: int = 2                     # blocks factorised concurrently (SuperLU releases the GIL)
 
 
 @dataclass
@@ -317,20 +318,41 @@ class Factors:
     rigid_lu: tuple
 
 
-def factorise(model: SpineModel, asm: Assembly, state: SpineState) -> Factors:
+def factorise_block(K: sp.spmatrix):
+    """Sparse LU of one block's free-free tangent. K_ff is structurally symmetric (and symmetric
+    except for the follower-load part): SuperLU in symmetric mode with a minimum-degree ordering on
+    the pattern of Kᵀ+K and a diagonal-preferring pivot threshold keeps about half the fill of the
+    default COLAMD ordering and factorises ~4× faster (measured in sim.benchmark); off-diagonal pivots
+    are still taken when a diagonal entry is below 0.1 of its column maximum."""
+    return spla.splu(K.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.1,
+                     options={"SymmetricMode": True})
+
+
+def _condense_block(ev: BlockEval):
+    lu = factorise_block(ev.Kff)
+    Z = lu.solve(ev.Kfr) if ev.Kfr.shape[1] else np.zeros((ev.Kff.shape[0], 0))
+    return lu, Z, ev.Krr - ev.Krf @ Z
+
+
+def factorise(model: SpineModel, asm: Assembly, state: SpineState, threads: int = 1) -> Factors:
+    """Per-block factors, Schur complements and the LU of the condensed rigid system. Blocks are
+    independent, so with ``threads`` > 1 they are factorised concurrently (largest first)."""
     mb = model.mb
     n = model.n_rigid
     A = asm.K_ext.copy()
+    work = [k for k, blk in enumerate(model.blocks) if blk.n_free]
+    work.sort(key=lambda k: -model.blocks[k].n_free)
+    if threads > 1 and len(work) > 1:
+        from concurrent.futures import ThreadPoolExecutor
+        with ThreadPoolExecutor(threads) as ex:
+            done = dict(zip(work, ex.map(lambda k: _condense_block(asm.blocks[k]), work)))
+    else:
+        done = {k: _condense_block(asm.blocks[k]) for k in work}
     lus, Zs, Krfs = [], [], []
-    for blk, ev in zip(model.blocks, asm.blocks):
+    for k, (blk, ev) in enumerate(zip(model.blocks, asm.blocks)):
         idx = np.concatenate([np.arange(6 * mb.dof_of_body[b], 6 * mb.dof_of_body[b] + 6) for b in blk.bodies]) \
             if blk.bodies else np.zeros(0, np.int64)
-        if blk.n_free:
-            lu = spla.splu(ev.Kff.tocsc())
-            Z = lu.solve(ev.Kfr) if ev.Kfr.shape[1] else np.zeros((ev.Kff.shape[0], 0))
-            S = ev.Krr - ev.Krf @ Z
-        else:
-            lu, Z, S = None, None, ev.Krr
+        lu, Z, S = done.get(k, (None, None, ev.Krr))
         lus.append(lu)
         Zs.append(Z)
         Krfs.append(ev.Krf)
@@ -424,11 +446,77 @@ def _limit(dr, du, opts) -> float:
     return min(s, opts.max_translation_m / max(um, 1e-300))
 
 
+def _line_search(model, state: SpineState, asm: Assembly, dr, du, load, lam, opts: SolverOptions, dyn):
+    """Step length along a Newton direction by a safeguarded root search of the virtual work
+    G(α) = δᵀR(x + αδ), which for the conservative part is −dE/dα (E the total potential).
+
+    The first trial is the (trust-region limited) full step; it is taken unless it overshoots,
+    G(α) < −overshoot·G(0) — what happens when the linearisation has not seen a constraint that the
+    step activates (a facet contact, a slack fibre or ligament becoming taut). Then the root of G is
+    bracketed in [0, α] and located by the Illinois variant of regula falsi until
+    |G| ≤ overshoot·G(0); trial states with inverted elements or non-finite forces shrink the bracket
+    from above. If the budget runs out, the largest α known not to overshoot is taken (else the
+    smallest tried). Returns (assembly at the accepted state, α, message); the state is left at the
+    accepted configuration, or restored if nothing was accepted."""
+    old = state.copy_config()
+    G0 = _work(asm, dr, du)
+    a = _limit(dr, du, opts)
+    lo, Glo, cfg_lo = 0.0, G0, None
+    hi, Ghi = None, None
+    side = 0
+    msg = ""
+    tried = None
+    for k in range(max(opts.line_search, 1)):
+        q, u = apply(model, state, asm.kin, dr, du, a)
+        state.set_config(q, u)
+        try:
+            trial = assemble(model, state, load, lam, tangent=False, dyn=dyn)
+            G = _work(trial, dr, du)
+            bad = not (np.isfinite(G) and np.isfinite(trial.norm()))
+        except InvertedElementError as exc:
+            msg, bad, trial = str(exc), True, None
+        log.debug("  line search α=%.4g: %s", a, "inverted/non-finite" if bad else
+                  f"G/G0 = {G / G0 if G0 else float('nan'):.3g}, |R| {trial.norm():.3e}")
+        if bad:
+            hi, Ghi, side = a, None, 0
+        else:
+            if tried is None or a < tried[0]:
+                tried = (a, trial, state.copy_config())
+            if G0 <= 0 or (k == 0 and G >= -opts.overshoot * G0) or abs(G) <= opts.overshoot * G0:
+                return trial, a, ""
+            if G > 0:                                   # short of the root
+                lo, Glo, cfg_lo = a, G, (trial, state.copy_config())
+                if side == +1 and Ghi is not None:
+                    Ghi *= 0.5
+                side = +1
+            else:                                       # beyond it
+                hi, Ghi = a, G
+                if side == -1:
+                    Glo *= 0.5
+                side = -1
+        state.set_config(*old)
+        if hi is None:                                  # only possible after a short full step: accept it
+            break
+        if Ghi is None:
+            a = 0.5 * (lo + hi)
+        else:
+            a = lo + (hi - lo) * Glo / (Glo - Ghi)
+            a = float(np.clip(a, lo + 0.05 * (hi - lo), hi - 0.05 * (hi - lo)))
+    if cfg_lo is not None:
+        trial, cfg = cfg_lo
+        state.set_config(*cfg)
+        return trial, lo, ""
+    if tried is not None:
+        state.set_config(*tried[2])
+        return tried[1], tried[0], ""
+    state.set_config(*old)
+    return None, 0.0, msg
+
+
 def newton(model, state: SpineState, load: LoadCase, lam: float, opts: SolverOptions, dyn=None,
            reuse: bool = False) -> NewtonInfo:
-    """(Modified) Newton iterations with a step limiter and a secant line search on the virtual work
-    G(α) = δᵀR(x + αδ) (exact for the conservative part: G = −dE/dα); trial states with inverted
-    elements are halved."""
+    """(Modified) Newton iterations with a step limiter and a root-bracketing line search on the
+    virtual work G(α) = δᵀR(x + αδ) (see :func:`_line_search`)."""
     hist, nref = [], 0
     fac = state.factors if reuse else None
     try:
@@ -446,39 +534,16 @@ def newton(model, state: SpineState, load: LoadCase, lam: float, opts: SolverOpt
         if fac is None or ratio > opts.refactor_ratio:
             if asm.K_ext is None:                      # residual-only assembly: add the tangent
                 asm = assemble(model, state, load, lam, tangent=True, dyn=dyn)
-            fac = factorise(model, asm, state)
+            fac = factorise(model, asm, state, opts.threads)
             nref += 1
         dr, du = solve_condensed(model, asm, fac, state)
-        alpha = _limit(dr, du, opts)
-        G0 = _work(asm, dr, du)
-        accepted, msg, secant_done = None, "", False
-        old = state.copy_config()
-        for _ in range(opts.line_search):
-            q, u = apply(model, state, asm.kin, dr, du, alpha)
-            state.set_config(q, u)
-            try:
-                trial = assemble(model, state, load, lam, tangent=False, dyn=dyn)
-            except InvertedElementError as exc:
-                msg = str(exc)
-                state.set_config(*old)
-                alpha *= 0.5
-                continue
-            G1 = _work(trial, dr, du)
-            if secant_done or G0 <= 0 or G1 >= -opts.overshoot * G0 or not np.isfinite(G1) or trial.norm() < norm:
-                accepted = trial
-                break
-            new_alpha = alpha * float(np.clip(G0 / (G0 - G1), 0.1, 1.0))
-            secant_done = True
-            state.set_config(*old)
-            alpha = new_alpha
+        accepted, alpha, msg = _line_search(model, state, asm, dr, du, load, lam, opts, dyn)
         if accepted is None:
-            state.set_config(*old)
             state.factors = None
             return NewtonInfo(False, it, hist, nref, msg or "line search failed")
         asm = accepted
         new = asm.norm()
         if not np.isfinite(new):
-            state.set_config(*old)
             return NewtonInfo(False, it, hist, nref, "non-finite residual")
         ratio = new / max(norm, 1e-300)
         log.debug("λ=%.4f it %d: |R| %.3e -> %.3e (α=%.3f, refactorisations %d)", lam, it, norm, new, alpha, nref)

@@ -56,7 +56,7 @@ class SpineOptions:
     facet_variant: str = "v2_extruded"            # or "v1_legacy"
     contact_stiffness_Pa_per_m: float = 1.0e11    # penalty per contact area [N/m³]
     sdf_spacing_m: float = 0.25e-3
-    sdf_margin_m: float = 2.5e-3
+    sdf_margin_m: float = 5.0e-3
     sdf_cache_dir: str | None = None
     fibres: bool = True
     ligaments: bool = True

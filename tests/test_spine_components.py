@@ -117,6 +117,38 @@ def test_sdf_spline_gradient_and_hessian():
     assert np.abs(gg[0] - gg[1]).max() < 1e-5
 
 
+def test_sdf_linear_continuation_outside_the_box_is_c1_and_consistent():
+    """A contact node that slides out of the grid box keeps d and ∇d continuous (no force jump, which
+    stalled Newton in extension before); outside, ∇d and ∇²d are the derivatives of d."""
+    g = _sphere_sdf(radius=0.013)
+    top = g.origin + g.spacing * (np.array(g.values.shape) - 2.0)       # upper corner of the box
+    # crossing the +x face and the +x/+y edge
+    for base in (np.array([top[0], 0.004, -0.003]), np.array([top[0], top[1], 0.002])):
+        d, gr, _ = g.evaluate(np.vstack([base - 1e-9, base + 1e-9]))
+        assert abs(d[0] - d[1]) < 1e-8 and np.abs(gr[0] - gr[1]).max() < 1e-5
+    y = top + RNG.uniform(0.0005, 0.003, (10, 3)) * np.array([1.0, 0.0, 0.0]) + \
+        np.c_[np.zeros(10), RNG.uniform(-0.01, 0.005, (10, 2))]
+    d, grad, H = g.evaluate(y)
+    assert np.all(np.isfinite(d))
+    h = 1e-7
+    for a in range(3):
+        e = np.zeros(3); e[a] = h
+        dp = g.evaluate(y + e)[0]
+        dm = g.evaluate(y - e)[0]
+        assert np.allclose((dp - dm) / (2 * h), grad[:, a], atol=1e-6)
+    # the Hessian omits third derivatives of the spline: exact for a quadratic field
+    ax = np.arange(-0.015, 0.015 + 0.25e-3 / 2, 0.25e-3)
+    P = np.stack(np.meshgrid(ax, ax, ax, indexing="ij"), -1)
+    q = SDFGrid(np.array([ax[0]] * 3), 0.25e-3, 20.0 * (P[..., 0] ** 2 + 2 * P[..., 1] * P[..., 2]) + P[..., 2])
+    _, _, Hq = q.evaluate(y)
+    for a in range(3):
+        e = np.zeros(3); e[a] = h
+        gp, gm = q.evaluate(y + e)[1], q.evaluate(y - e)[1]
+        assert np.allclose((gp - gm) / (2 * h), Hq[:, :, a], rtol=1e-4, atol=1e-3)
+    # without continuation (grid construction) points outside are +inf
+    assert np.all(np.isinf(g.evaluate(y, extrapolate=False)[0]))
+
+
 def test_contact_tangent_fd_with_body_motion():
     g = _sphere_sdf()
     R = pin.exp3(np.array([0.1, -0.2, 0.3]))

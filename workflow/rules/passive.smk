@@ -19,6 +19,7 @@ rule passive_rom:
         cfg=PASSIVE_CFG,
         reference_table="data/passive_rom_reference.csv",
         comparison=f"{PASSIVE_DIR}/rom_comparison.csv",
+    threads: int(PASSIVE_CFG.get("workers", 2))
     log:
         "logs/passive/passive_rom.log",
     benchmark:
@@ -36,6 +37,7 @@ rule passive_idp_checks:
         checks=f"{PASSIVE_DIR}/idp_checks.json",
     params:
         cfg=PASSIVE_CFG,
+    threads: 2
     log:
         "logs/passive/passive_idp_checks.log",
     benchmark:
@@ -53,6 +55,7 @@ rule passive_benchmark:
         benchmark=f"{PASSIVE_DIR}/benchmark.json",
     params:
         cfg=PASSIVE_CFG,
+    threads: 2
     log:
         "logs/passive/passive_benchmark.log",
     conda:

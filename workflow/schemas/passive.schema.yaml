@@ -72,6 +72,14 @@ properties:
     maximum: 2.0e-3
     default: 0.25e-3
     description: grid spacing of the articular-process signed-distance fields
+  sdf_margin_m:
+    type: number
+    minimum: 0.5e-3
+    maximum: 20.0e-3
+    default: 5.0e-3
+    description: >
+      the signed-distance grid covers the facet's contact nodes plus this margin (in the lower
+      vertebra's frame); beyond it the field is continued linearly
   sdf_cache_dir:
     type: string
     default: results/passive/sdf_cache
