@@ -31,7 +31,7 @@ def _t(f, *a, repeat=1, **k):
 
 
 def run(geometry: str | Path, sdf_cache: str | None = None, steps: int = 5, h: float = 0.01,
-        moment_Nm: float = 7.5, follower_N: float = 500.0, threads: int = 2) -> dict:
+        moment_Nm: float = 7.5, follower_N: float = 500.0) -> dict:
     import scipy.sparse.linalg as spla
 
     from preprocessing.passive_model import load_passive_spine
@@ -52,8 +52,7 @@ def run(geometry: str | Path, sdf_cache: str | None = None, steps: int = 5, h: f
     out["total_dofs"] = model.n_rigid + model.n_free_dofs
     out["disc_elements"] = int(sum(b.solid.n_elements for b in model.blocks if b.kind == "disc"))
     out["facet_elements"] = int(sum(b.solid.n_elements for b in model.blocks if b.kind == "facet"))
-    opts = solver.SolverOptions(threads=threads)
-    out["threads"] = threads
+    opts = solver.SolverOptions()
     t0 = time.perf_counter()
     ref, rref = solver.reference_state(model, opts)
     out["reference_solve_s"] = time.perf_counter() - t0
@@ -62,8 +61,7 @@ def run(geometry: str | Path, sdf_cache: str | None = None, steps: int = 5, h: f
     load = LoadCase("flexion+FL", moment_Nm=moment_in_load_frame(model, moment_Nm, "flexion"), follower_N=follower_N)
     out["assembly_residual_tangent_s"], asm = _t(solver.assemble, model, st, load, 0.5, True, repeat=3)
     out["assembly_residual_only_s"], _ = _t(solver.assemble, model, st, load, 0.5, False, repeat=3)
-    out["factorisation_s"], fac = _t(solver.factorise, model, asm, st, threads, repeat=2)
-    out["factorisation_serial_s"], _ = _t(solver.factorise, model, asm, st, 1, repeat=2)
+    out["factorisation_s"], fac = _t(solver.factorise, model, asm, st, repeat=2)
     out["condensed_solve_s"], _ = _t(solver.solve_condensed, model, asm, fac, st, repeat=3)
     # per-block figures
     blocks = []
@@ -114,7 +112,7 @@ def run(geometry: str | Path, sdf_cache: str | None = None, steps: int = 5, h: f
     out["implicit_step_seconds"] = times
     out["implicit_step_iterations"] = iters
     out["implicit_step_refactorisations"] = refs
-    out["peak_rss_MB"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    out["peak_rss_MB"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024   # includes SDF grid building
     out["targets"] = {"static_solve_s": 30.0, "implicit_step_s": 0.5}
     return out
 
@@ -124,10 +122,9 @@ def main(argv=None) -> int:
     p.add_argument("--geometry", default="resources/vhp_lss/geometry")
     p.add_argument("--sdf-cache", default="results/passive/sdf_cache")
     p.add_argument("--out", default=None, help="write the figures as JSON here")
-    p.add_argument("--threads", type=int, default=2, help="blocks factorised concurrently")
     a = p.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
-    res = run(a.geometry, a.sdf_cache, threads=a.threads)
+    res = run(a.geometry, a.sdf_cache)
     for k, v in res.items():
         if k in ("blocks", "static_residual_histories"):
             continue

@@ -14,8 +14,8 @@
 * **Facet force** = Σ |f_contact| over the contact nodes (spec §5.4: sum of magnitudes), plus the
   magnitude of the resultant.
 * **Ligament forces**: sum of the spring/strand tensions per ligament [N].
-* **Disc height**: distance between the centroids of the bonded top and bottom node sets along the
-  reference mid-plane normal [m].
+* **Disc height**: distance between the centroids of the bonded top and bottom node sets [m].
+* **Vertebra origins**: world positions of the dynamic vertebrae's body origins [m].
 """
 from __future__ import annotations
 
@@ -85,18 +85,23 @@ def ligament_forces(blk, ev) -> dict:
     return {name: float(np.sum(r.tension)) for name, r in ev.strands.items()}
 
 
-def disc_height(model: SpineModel, blk, ev, disc) -> float:
-    n = model.disc_normal[blk.level]
-    return float((ev.X[disc.top_nodes].mean(0) - ev.X[disc.bottom_nodes].mean(0)) @ n)
+def disc_height(model: SpineModel, blk, ev) -> float:
+    """Distance between the centroids of the bonded top and bottom node sets [m] (at the reference
+    it is the mean disc height; in bending, the height at the centre)."""
+    top, bot = blk.info["top_nodes"], blk.info["bottom_nodes"]
+    return float(np.linalg.norm(ev.X[top].mean(0) - ev.X[bot].mean(0)))
 
 
 def summarise(model: SpineModel, asm, kin_ref) -> dict:
     """All scalar outputs of one assembled state (SI units, rotations in degrees)."""
     rot = relative_rotations(model, asm.kin, kin_ref)
     res = {"rotation_deg": rot, "idp_Pa": {}, "idp_all_elements_Pa": {}, "facet_force_N": {},
-           "facet_resultant_N": {}, "ligament_force_N": {}, "penetration_max_m": {}}
+           "facet_resultant_N": {}, "ligament_force_N": {}, "penetration_max_m": {}, "disc_height_m": {},
+           "vertebra_origin_m": {name: asm.kin.o[b].tolist() for b, name in enumerate(VERTEBRAE)
+                                 if model.mb.dof_of_body[b] >= 0}}
     for blk, ev in zip(model.blocks, asm.blocks):
         if blk.kind == "disc":
+            res["disc_height_m"][blk.level] = disc_height(model, blk, ev)
             a, b = idp(model, blk, ev)
             res["idp_Pa"][blk.level] = a
             res["idp_all_elements_Pa"][blk.level] = b

@@ -4,7 +4,6 @@ from __future__ import annotations
 import json
 import logging
 import time
-from dataclasses import replace
 from pathlib import Path
 
 from preprocessing.fileio import atomic_path, write_json
@@ -30,8 +29,7 @@ def options_from_config(cfg: dict):
                          max_iterations=int(cfg.get("max_iterations", 25)),
                          load_steps=int(cfg.get("load_steps", 2)),
                          refactor_ratio=float(cfg.get("refactor_ratio", 0.2)),
-                         min_step=float(cfg.get("min_step", 1.0 / 256)),
-                         threads=max(1, int(cfg.get("threads", 2))))
+                         min_step=float(cfg.get("min_step", 1.0 / 256)))
     return so, opts
 
 
@@ -56,9 +54,7 @@ def run_rom_stage(record, cfg: dict, out: dict, reference_table: str | Path | No
     cases = default_cases(float(cfg.get("moment_Nm", 7.5)), float(cfg.get("follower_N", 500.0)),
                           bool(cfg.get("combined_modes", True)))
     bar = tqdm(total=len(cases), desc="ROM cases")
-    # the rule's threads go to parallel cases first, what is left to concurrent block factorisations
-    case_opts = replace(opts, threads=max(1, opts.threads // max(workers, 1)))
-    rom = run_rom(model, ref, cases, case_opts, int(cfg.get("output_steps", 5)), progress=lambda c: bar.update(1),
+    rom = run_rom(model, ref, cases, opts, int(cfg.get("output_steps", 5)), progress=lambda c: bar.update(1),
                   workers=workers, partial=Path(out["rom"]).with_suffix(".partial.csv"))
     bar.close()
     with atomic_path(out["rom"]) as tmp:
@@ -115,7 +111,6 @@ def run_checks_stage(record, cfg: dict, out_path) -> None:
 def run_benchmark_stage(record, cfg: dict, out_path) -> None:
     from .benchmark import run
 
-    res = run(_geometry(record), cfg.get("sdf_cache_dir"), steps=int(cfg.get("benchmark_steps", 5)),
-              threads=max(1, int(cfg.get("threads", 2))))
+    res = run(_geometry(record), cfg.get("sdf_cache_dir"), steps=int(cfg.get("benchmark_steps", 5)))
     write_json(out_path, res)
     log.info("benchmark: %s", json.dumps({k: v for k, v in res.items() if isinstance(v, (int, float))}))

@@ -8,7 +8,10 @@ sim.outputs). One row per (case, moment increment, level) in ``rom.csv``:
 case, moment_Nm (applied magnitude at that increment, ≥ 0), follower_N, direction, level
 (L12 … L51, L1-S1), flexion_deg, lateral_bending_deg, axial_rotation_deg, idp_MPa (disc of that level;
 L1-S1: L4/5), facet_force_N (Σ|f| of the level's left + right facet; L1-S1: all facets),
-converged, iterations (Newton iterations of that increment), seconds (wall time of that increment).
+ligament_force_N (Σ tension of the level's ligaments ALL, PLL, LF, ISL, SSL, ITL, CL; L1-S1: all levels),
+fibre_force_N (Σ tension of the level's annulus fibres; L1-S1: all), disc_height_mm (centroid distance
+of the bonded end-plate node sets; L1-S1: empty), converged, iterations (Newton iterations of that
+increment), seconds (wall time of that increment).
 """
 from __future__ import annotations
 
@@ -27,7 +30,8 @@ from .solver import ConvergenceError, SolverOptions, assemble, clone_state, solv
 log = logging.getLogger(__name__)
 
 COLUMNS = ("case", "moment_Nm", "follower_N", "direction", "level", "flexion_deg", "lateral_bending_deg",
-           "axial_rotation_deg", "idp_MPa", "facet_force_N", "converged", "iterations", "seconds")
+           "axial_rotation_deg", "idp_MPa", "facet_force_N", "ligament_force_N", "fibre_force_N", "disc_height_mm",
+           "converged", "iterations", "seconds")
 DIRECTIONS = ("flexion", "extension", "left_lateral_bending", "right_lateral_bending", "left_axial_rotation",
               "right_axial_rotation")
 #: Combined loading modes, spec §6 ("commonly used assignment ... unverified; confirm against the paper")
@@ -88,16 +92,24 @@ def _rows(model, st, case, moment, load, kin_ref, converged, iterations, seconds
     asm = assemble(model, st, load if load is not None else LoadCase(), st.lam, tangent=False)
     s = summarise(model, asm, kin_ref)
     out = []
+    lig = {}
+    for key, v in s["ligament_force_N"].items():
+        lv = key.split("_", 1)[0]
+        lig[lv] = lig.get(lv, 0.0) + v
     for level, (fe_, lb, ar) in s["rotation_deg"].items():
         if level == "L1-S1":
             idp = s["idp_Pa"].get("L45", np.nan)
             ff = sum(s["facet_force_N"].values())
+            lf, cf, h = sum(lig.values()), sum(s.get("fibre_force_N", {}).values()), np.nan
         else:
             idp = s["idp_Pa"].get(level, np.nan)
             ff = s["facet_force_N"].get(f"{level}l", 0.0) + s["facet_force_N"].get(f"{level}r", 0.0)
+            lf, cf = lig.get(level, 0.0), s.get("fibre_force_N", {}).get(level, 0.0)
+            h = s["disc_height_m"].get(level, np.nan) * 1e3
         out.append({"case": case.name, "moment_Nm": round(float(moment), 6), "follower_N": case.follower_N,
                     "direction": case.direction, "level": level, "flexion_deg": fe_, "lateral_bending_deg": lb,
-                    "axial_rotation_deg": ar, "idp_MPa": idp / 1e6, "facet_force_N": ff, "converged": bool(converged),
+                    "axial_rotation_deg": ar, "idp_MPa": idp / 1e6, "facet_force_N": ff, "ligament_force_N": lf,
+                    "fibre_force_N": cf, "disc_height_mm": h, "converged": bool(converged),
                     "iterations": int(iterations), "seconds": float(seconds)})
     return out
 
@@ -158,7 +170,8 @@ def compare(rom, reference_csv: str | Path):
         raise LSSInputError(reference_csv, f"missing columns {missing}", line=1, expected=",".join(COLUMNS))
     keys = ["case", "moment_Nm", "level"]
     m = rom.merge(ref, on=keys, suffixes=("_model", "_reference"))
-    for q in ("flexion_deg", "lateral_bending_deg", "axial_rotation_deg", "idp_MPa", "facet_force_N"):
+    for q in ("flexion_deg", "lateral_bending_deg", "axial_rotation_deg", "idp_MPa", "facet_force_N",
+              "ligament_force_N", "fibre_force_N", "disc_height_mm"):
         if f"{q}_reference" in m.columns:
             m[f"{q}_difference"] = m[f"{q}_model"] - m[f"{q}_reference"]
     return m

@@ -67,7 +67,6 @@ class SolverOptions:
     predictor: bool = False
     overshoot: float = 0.5      # line search: accept α when G(α) ≥ −overshoot·G(0) (full step) or |G(α)| ≤ overshoot·G(0)
     alpha_rayleigh: float = 2.0          # mass damping on FE nodes [1/s], spec §3.7
-    threads: int = 2                     # blocks factorised concurrently (SuperLU releases the GIL)
 
 
 @dataclass
@@ -334,20 +333,17 @@ def _condense_block(ev: BlockEval):
     return lu, Z, ev.Krr - ev.Krf @ Z
 
 
-def factorise(model: SpineModel, asm: Assembly, state: SpineState, threads: int = 1) -> Factors:
-    """Per-block factors, Schur complements and the LU of the condensed rigid system. Blocks are
-    independent, so with ``threads`` > 1 they are factorised concurrently (largest first)."""
+def factorise(model: SpineModel, asm: Assembly, state: SpineState) -> Factors:
+    """Per-block factors, Schur complements and the LU of the condensed rigid system.
+
+    Serial on purpose: SuperLU releases the GIL, and factorising the five discs in two threads took
+    0.41 s instead of 0.67 s, but scipy 1.17's ``splu`` called from worker threads never returns the
+    factor memory (+120 MB per call, measured; 14 GB after six static solves). Parallelism comes
+    from independent load cases in processes (sim.rom ``workers``)."""
     mb = model.mb
     n = model.n_rigid
     A = asm.K_ext.copy()
-    work = [k for k, blk in enumerate(model.blocks) if blk.n_free]
-    work.sort(key=lambda k: -model.blocks[k].n_free)
-    if threads > 1 and len(work) > 1:
-        from concurrent.futures import ThreadPoolExecutor
-        with ThreadPoolExecutor(threads) as ex:
-            done = dict(zip(work, ex.map(lambda k: _condense_block(asm.blocks[k]), work)))
-    else:
-        done = {k: _condense_block(asm.blocks[k]) for k in work}
+    done = {k: _condense_block(ev) for k, (blk, ev) in enumerate(zip(model.blocks, asm.blocks)) if blk.n_free}
     lus, Zs, Krfs = [], [], []
     for k, (blk, ev) in enumerate(zip(model.blocks, asm.blocks)):
         idx = np.concatenate([np.arange(6 * mb.dof_of_body[b], 6 * mb.dof_of_body[b] + 6) for b in blk.bodies]) \
@@ -534,7 +530,7 @@ def newton(model, state: SpineState, load: LoadCase, lam: float, opts: SolverOpt
         if fac is None or ratio > opts.refactor_ratio:
             if asm.K_ext is None:                      # residual-only assembly: add the tangent
                 asm = assemble(model, state, load, lam, tangent=True, dyn=dyn)
-            fac = factorise(model, asm, state, opts.threads)
+            fac = factorise(model, asm, state)
             nref += 1
         dr, du = solve_condensed(model, asm, fac, state)
         accepted, alpha, msg = _line_search(model, state, asm, dr, du, load, lam, opts, dyn)

@@ -250,7 +250,8 @@ def build_spine_model(data, options: SpineOptions = SpineOptions()) -> SpineMode
         disc_area[lv], disc_normal[lv], disc_centre[lv] = area, n, c
         blocks.append(_finish_block(mb, f"disc {lv}", "disc", lv, X0, body, np.flatnonzero(body < 0), N, solid,
                                     strands, None, mass, damp, 0.0,
-                                    {"np_nodes": np.asarray(d.np_nodes), "upper": d.upper, "lower": d.lower}))
+                                    {"np_nodes": np.asarray(d.np_nodes), "upper": d.upper, "lower": d.lower,
+                                     "top_nodes": np.asarray(d.top_nodes), "bottom_nodes": np.asarray(d.bottom_nodes)}))
     if options.facets:
         for fj in data.facets:
             if fj.level not in levels:

@@ -71,7 +71,20 @@ def seg2(data, sdf_cache):
     return build_spine_model(data, _opts(sdf_cache, dynamic=("L4", "L5"), follower=True))
 
 
-@pytest.mark.parametrize("which", ["seg", "seg2"])
+@pytest.fixture(scope="module")
+def seg_v1(data, sdf_cache):
+    """L4/5 with the legacy V1.x wedge facets (spec §4.3.1) instead of the extruded v2.0 ones."""
+    return build_spine_model(data, _opts(sdf_cache, facet_variant="v1_legacy"))
+
+
+def test_legacy_facet_variant_counts(seg_v1):
+    facets = [seg_v1.block(f"facet L45{s}") for s in "lr"]
+    assert all(f.info["variant"] == "v1_legacy" for f in facets)
+    assert all(f.n_free > 0 and f.contact is not None for f in facets)
+    assert all(np.all(f.contact.k_node > 0) for f in facets)
+
+
+@pytest.mark.parametrize("which", ["seg", "seg2", "seg_v1"])
 def test_whole_model_tangent_matches_finite_differences(which, request):
     seg = request.getfixturevalue(which)
     st = solver.new_state(seg)
@@ -173,6 +186,42 @@ def test_implicit_step_at_equilibrium_stays(seg):
     assert np.abs(st.V).max() < 1e-7
 
 
+def test_line_search_stops_near_the_root_of_the_virtual_work(seg):
+    """An overshooting direction (3× the Newton step into facet contact in axial rotation) is cut back
+    to a step where |G(α)| ≤ 0.5·G(0), G(α) = δᵀR(x + αδ); the state is left there."""
+    st, _ = solver.reference_state(seg)
+    load = LoadCase(moment_Nm=moment_in_load_frame(seg, 7.5, "left_axial_rotation", body="L4"), moment_body="L4")
+    opts = solver.SolverOptions(line_search=12)
+    asm = solver.assemble(seg, st, load, 1.0)
+    fac = solver.factorise(seg, asm, st)
+    dr, du = solver.solve_condensed(seg, asm, fac, st)
+    dr, du = 3.0 * dr, [3.0 * d for d in du]
+    G0 = solver._work(asm, dr, du)
+    assert G0 > 0
+    q0 = st.q.copy()
+    a_full = solver._limit(dr, du, opts)
+    qf, uf = solver.apply(seg, st, asm.kin, dr, du, a_full)
+    full = solver.clone_state(st)
+    full.set_config(qf, uf)
+    assert solver._work(solver.assemble(seg, full, load, 1.0, tangent=False), dr, du) < -0.5 * G0   # overshoots
+    trial, alpha, msg = solver._line_search(seg, st, asm, dr, du, load, 1.0, opts, None)
+    assert trial is not None and 0.0 < alpha < a_full, (alpha, msg)
+    assert abs(solver._work(trial, dr, du)) <= 0.5 * G0
+    again = solver.assemble(seg, st, load, 1.0, tangent=False)        # the state is the accepted one
+    assert np.allclose(again.R_r, trial.R_r) and not np.allclose(st.q, q0)
+
+
+def test_symmetric_mode_factorisation_solves_the_condensed_system_exactly(seg):
+    st, _ = solver.reference_state(seg)
+    asm = solver.assemble(seg, st, LoadCase(moment_Nm=(0.0, 2.0, 0.0), moment_body="L4"), 1.0)
+    fac = solver.factorise(seg, asm, st)
+    dr, du = solver.solve_condensed(seg, asm, fac, st)
+    out_r, out_f = solver.tangent_product(seg, asm, dr, [d.ravel() for d in du])
+    scale = max(np.abs(asm.R_r).max(), max(np.abs(e.R_f).max() for e in asm.blocks if e.R_f.size))
+    assert np.abs(out_r - asm.R_r).max() < 1e-8 * scale
+    assert max(np.abs(o - e.R_f).max() for o, e in zip(out_f, asm.blocks) if e.R_f.size) < 1e-8 * scale
+
+
 @pytest.mark.slow
 def test_newton_converges_quadratically(seg):
     st, _ = solver.reference_state(seg)
@@ -213,3 +262,31 @@ def test_facet_forces_flexion_extension_and_symmetry(data, sdf_cache):
     assert c["flexion"]["rotation_deg"][0] > 0 > c["extension"]["rotation_deg"][0]
     for k, s in out["symmetry"].items():
         assert s["relative_error_main_axis"] < 0.05, (k, s)
+
+
+def test_rom_case_rows_and_user_table_comparison(seg, tmp_path):
+    """One ROM case on the L4/5 segment: rows in the rom.csv layout, rotation grows with the moment,
+    facets unloaded in flexion; a user table in the same layout is joined and differenced."""
+    import pandas as pd
+
+    from preprocessing.errors import LSSInputError
+    from sim.rom import COLUMNS, RomCase, compare, run_case
+
+    ref, _ = solver.reference_state(seg)
+    rows = run_case(seg, ref, RomCase("pure_flexion", "flexion", 3.0, 0.0), solver.SolverOptions(), n_output=2)
+    rom = pd.DataFrame(rows, columns=list(COLUMNS))
+    assert list(rom.columns) == list(COLUMNS) and rom.converged.all()
+    l45 = rom[rom.level == "L45"].sort_values("moment_Nm")
+    assert l45.moment_Nm.tolist() == [1.5, 3.0]
+    assert 0 < l45.flexion_deg.iloc[0] < l45.flexion_deg.iloc[1]
+    assert (l45.facet_force_N == 0).all() and (l45.fibre_force_N >= 0).all()
+    assert 5.0 < l45.disc_height_mm.iloc[0] < 20.0
+    user = rom[["case", "moment_Nm", "level", "flexion_deg"]].copy()
+    user["flexion_deg"] -= 1.25
+    path = tmp_path / "user.csv"
+    user.to_csv(path, index=False)
+    cmp = compare(rom, path)
+    assert len(cmp) == len(rom) and np.allclose(cmp.flexion_deg_difference, 1.25)
+    user.drop(columns="level").to_csv(path, index=False)
+    with pytest.raises(LSSInputError, match="level"):
+        compare(rom, path)

@@ -37,7 +37,6 @@ rule passive_idp_checks:
         checks=f"{PASSIVE_DIR}/idp_checks.json",
     params:
         cfg=PASSIVE_CFG,
-    threads: 2
     log:
         "logs/passive/passive_idp_checks.log",
     benchmark:
@@ -55,7 +54,6 @@ rule passive_benchmark:
         benchmark=f"{PASSIVE_DIR}/benchmark.json",
     params:
         cfg=PASSIVE_CFG,
-    threads: 2
     log:
         "logs/passive/passive_benchmark.log",
     conda:

@@ -8,5 +8,4 @@ import _logging  # noqa: E402
 from sim.pipeline import run_benchmark_stage  # noqa: E402
 
 log = _logging.setup(snakemake)  # noqa: F821
-cfg = {**snakemake.params.cfg, "threads": snakemake.threads}  # noqa: F821
-run_benchmark_stage(snakemake.input.record, cfg, snakemake.output.benchmark)  # noqa: F821
+run_benchmark_stage(snakemake.input.record, dict(snakemake.params.cfg), snakemake.output.benchmark)  # noqa: F821
