@@ -21,6 +21,14 @@ import numpy as np
 log = logging.getLogger(__name__)
 
 
+def _rss_MB() -> float:
+    with open("/proc/self/status") as fh:
+        for line in fh:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024
+    return float("nan")
+
+
 def _t(f, *a, repeat=1, **k):
     best, out = np.inf, None
     for _ in range(repeat):
@@ -80,14 +88,13 @@ def run(geometry: str | Path, sdf_cache: str | None = None, steps: int = 5, h: f
     t0 = time.perf_counter()
     solver.newton(model, st1, load, 0.25, o1)
     out["newton_iteration_s"] = time.perf_counter() - t0
-    # full static solve
+    # full static solve (timed untraced: tracemalloc slows numpy-heavy code by ~40 %)
     st2 = solver.clone_state(ref)
-    tracemalloc.start()
+    rss0 = _rss_MB()
     t0 = time.perf_counter()
     r = solver.solve_static(model, st2, load, opts, lam_start=0.0, lam_end=1.0)
     out["static_solve_s"] = time.perf_counter() - t0
-    out["static_peak_traced_MB"] = tracemalloc.get_traced_memory()[1] / 2 ** 20
-    tracemalloc.stop()
+    out["static_rss_increase_MB"] = _rss_MB() - rss0
     out["static_converged"] = r.converged
     out["static_load_steps"] = r.steps
     out["static_iterations"] = r.iterations
@@ -97,14 +104,11 @@ def run(geometry: str | Path, sdf_cache: str | None = None, steps: int = 5, h: f
     # implicit steps: forward-dynamic use, the load ramped over 500 steps from the reference state at rest
     st3 = solver.clone_state(ref)
     times, iters, refs = [], [], []
-    tracemalloc.start()
     for k in range(1, steps + 1):
         info = solver.implicit_step(model, st3, load, k / 500.0, h, opts)
         times.append(info.seconds)
         iters.append(info.iterations)
         refs.append(info.refactorisations)
-    out["implicit_step_peak_traced_MB"] = tracemalloc.get_traced_memory()[1] / 2 ** 20
-    tracemalloc.stop()
     out["implicit_step_h_s"] = h
     out["implicit_step_load_ramp"] = "lambda = k/500 (7.5 N m flexion + 500 N FL)"
     out["implicit_step_first_s"] = times[0]
@@ -112,9 +116,44 @@ def run(geometry: str | Path, sdf_cache: str | None = None, steps: int = 5, h: f
     out["implicit_step_seconds"] = times
     out["implicit_step_iterations"] = iters
     out["implicit_step_refactorisations"] = refs
-    out["peak_rss_MB"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024   # includes SDF grid building
+    # peak memory of the same computations, traced separately (Python/numpy allocations)
+    tracemalloc.start()
+    solver.solve_static(model, solver.clone_state(ref), load, opts, lam_start=0.0, lam_end=1.0)
+    out["static_peak_traced_MB"] = tracemalloc.get_traced_memory()[1] / 2 ** 20
+    tracemalloc.reset_peak()
+    st4 = solver.clone_state(ref)
+    for k in range(1, 3):
+        solver.implicit_step(model, st4, load, k / 500.0, h, opts)
+    out["implicit_step_peak_traced_MB"] = tracemalloc.get_traced_memory()[1] / 2 ** 20
+    tracemalloc.stop()
+    out["peak_rss_MB"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024   # incl. SDF building if not cached
     out["targets"] = {"static_solve_s": 30.0, "implicit_step_s": 0.5}
+    out["scaling"] = scaling()
     return out
+
+
+def scaling(sizes=(12, 17, 24, 34), layers: int = 6) -> list[dict]:
+    """How one disc block's cost grows with its element count: structured disc-like slabs
+    (45 × 35 × 10 mm, ``layers`` hex8 through the height, end faces fixed, nucleus material) at a
+    slightly perturbed state; residual+tangent evaluation and the symmetric-mode splu of K_ff."""
+    import scipy.sparse as sp
+
+    from . import fe, solver
+    from .fe.meshgen import box_hex8
+
+    rows = []
+    for n in sizes:
+        X, conn = box_hex8((n, int(round(n * 35 / 45)), layers), (0.045, 0.035, 0.010))
+        solid = fe.prepare(X, conn, "hex8", np.zeros(len(conn), np.int64), (fe.NP,), source="scaling slab")
+        x = X + np.random.default_rng(0).normal(scale=2e-5, size=X.shape)
+        te, r = _t(fe.evaluate, solid, x, True, repeat=2)
+        free = np.flatnonzero((X[:, 2] > 1e-9) & (X[:, 2] < 0.010 - 1e-9))
+        fd = (3 * free[:, None] + np.arange(3)).ravel()
+        K = sp.csr_matrix(r.K)[fd][:, fd]
+        tf, lu = _t(solver.factorise_block, K, repeat=2)
+        rows.append({"elements": int(len(conn)), "free_dofs": int(fd.size), "evaluate_tangent_s": te,
+                     "splu_s": tf, "lu_nnz": int(lu.L.nnz + lu.U.nnz)})
+    return rows
 
 
 def main(argv=None) -> int:
@@ -126,13 +165,17 @@ def main(argv=None) -> int:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
     res = run(a.geometry, a.sdf_cache)
     for k, v in res.items():
-        if k in ("blocks", "static_residual_histories"):
+        if k in ("blocks", "static_residual_histories", "scaling"):
             continue
         print(f"{k:36s} {v}")
     print("per block:")
     for b in res["blocks"]:
         print("  {block:12s} elements {elements:5d} free dofs {free_dofs:5d} fe.evaluate {fe_evaluate_s:.3f} s"
               "  splu {splu_s:.3f} s (COLAMD {splu_colamd_s:.3f} s)  nnz(LU) {lu_nnz}".format(**b))
+    print("scaling of one disc-like block (structured slab, 6 layers):")
+    for b in res["scaling"]:
+        print("  elements {elements:6d} free dofs {free_dofs:6d} evaluate+tangent {evaluate_tangent_s:.3f} s"
+              "  splu {splu_s:.3f} s  nnz(LU) {lu_nnz}".format(**b))
     if a.out:
         from preprocessing.fileio import write_json
         write_json(a.out, res)

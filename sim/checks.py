@@ -54,6 +54,7 @@ def compression_check(data, options: SpineOptions, opts: SolverOptions, force_N:
             "idp_reference_MPa": idp0 / 1e6, "idp_all_elements_MPa": s["idp_all_elements_Pa"]["L45"] / 1e6,
             "nominal_stress_MPa": force_N / A / 1e6, "ratio_idp_over_F_per_A": idp * A / force_N,
             "ratio_increment": (idp - idp0) * A / force_N, "in_vitro_ratio": 1.5, "acceptance": [1.2, 1.8],
+            "within_acceptance": bool(1.2 <= idp * A / force_N <= 1.8),
             "axial_displacement_mm": float(-disp @ n * 1e3), "rotation_deg": s["rotation_deg"]["L45"],
             "facet_force_N": s["facet_force_N"], "converged": r.converged, "iterations": r.iterations,
             "seconds": sec, "reference_history": rref.history, "history": r.history}

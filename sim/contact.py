@@ -14,20 +14,23 @@ attached back layer (spec §4.3.1); the free nodes are the contact nodes.
 
 **Contact.** Penalty on the signed distance d of each free facet node to the closed articular-process
 (PD) mesh of the lower vertebra (d > 0 outside): E = ½ k_i min(d, 0)², k_i = k_A · A_i with A_i the
-node's tributary surface area; the force is smoothed at onset, F = k_i g²/(2δ) for a penetration
-g < δ = 20 µm and k_i (g − δ/2) beyond, so the contact stiffness does not jump from 0 to k_i (one third of the adjacent triangle areas; front layer of the facet).
-d is precomputed once per PD mesh on a regular grid in the lower vertebra's body frame (unsigned
-distance by ``trimesh.proximity.closest_point``, sign by the generalised winding number of the
-closed mesh) and interpolated with a uniform quadratic B-spline (C¹: continuous normals) with analytic gradient
-and Hessian; beyond the grid box it is continued linearly (C¹), so a node sliding out of the box
-keeps its contact (the box is the free nodes' bounding box plus ``sdf_margin_m``, 5 mm). With k_A = 1e11 Pa/m a contact pressure of 1 MPa gives 10 µm penetration
-(cartilage layer: E/t = 3.5 MPa/1.5 mm = 2.3e9 Pa/m, i.e. the penalty is ~40× stiffer than the
-layer it compresses).
+node's tributary surface area (one third of the adjacent triangle areas; front layer of the facet).
+The force is smoothed at onset, F = k_i g²/(2δ) for a penetration g < δ = 20 µm and k_i (g − δ/2)
+beyond, so the contact stiffness does not jump from 0 to k_i. d is precomputed once per PD mesh on a
+regular grid in the lower vertebra's body frame (unsigned distance by
+``trimesh.proximity.closest_point``, sign by the generalised winding number of the closed mesh) and
+interpolated with a uniform quadratic B-spline (C¹: continuous normals) with analytic gradient and
+Hessian; beyond the grid box it is continued linearly (C¹), so a node sliding out of the box keeps
+its contact (the box is the free nodes' bounding box plus ``sdf_margin_m``, 5 mm). With
+k_A = 1e11 Pa/m a contact pressure of 1 MPa gives 10 µm penetration (cartilage layer:
+E/t = 3.5 MPa/1.5 mm = 2.3e9 Pa/m, i.e. the penalty is ~40× stiffer than the layer it compresses).
 """
 from __future__ import annotations
 
 import hashlib
 import logging
+import os
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -227,7 +230,8 @@ def build_sdf(mesh, lo: np.ndarray, hi: np.ndarray, spacing: float, offset: np.n
     grid = SDFGrid(np.asarray(lo, float), float(spacing), sd)
     if key is not None:
         key.parent.mkdir(parents=True, exist_ok=True)
-        tmp = key.with_suffix(".tmp.npz")
+        # unique temporary name: rules running in parallel may build the same grid at the same time
+        tmp = key.with_name(f"{key.stem}.{os.getpid()}.{threading.get_ident()}.tmp.npz")
         np.savez(tmp, origin=grid.origin, spacing=grid.spacing, values=grid.values)
         tmp.replace(key)
     return grid

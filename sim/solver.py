@@ -58,13 +58,15 @@ class ConvergenceError(RuntimeError):
 class SolverOptions:
     tol_force_N: float = 1e-3
     max_iterations: int = 25
-    load_steps: int = 4
+    # 7.5 N m flexion + 500 N FL from the reference: 3 steps need 22 factorisations, 4: 27, 2: 54 (cut-backs)
+    load_steps: int = 3
     min_step: float = 1.0 / 256
     refactor_ratio: float = 0.2
     line_search: int = 6
     max_rotation_rad: float = 0.1
     max_translation_m: float = 1.0e-2
     predictor: bool = False
+    reuse_between_steps: bool = True     # start a load step with the factors of the previous one
     overshoot: float = 0.5      # line search: accept α when G(α) ≥ −overshoot·G(0) (full step) or |G(α)| ≤ overshoot·G(0)
     alpha_rayleigh: float = 2.0          # mass damping on FE nodes [1/s], spec §3.7
 
@@ -578,9 +580,12 @@ def solve_static(model: SpineModel, state: SpineState, load: LoadCase, opts: Sol
         first = False
         saved = state.copy_config()
         predicted = _predict(model, state, load, target) if opts.predictor else False
-        info = newton(model, state, load, target, opts, reuse=False)
+        # the factors left by the previous converged step belong to (nearly) this configuration: the
+        # first iteration of the next step reuses them (modified Newton refactorises if it is slow)
+        info = newton(model, state, load, target, opts, reuse=opts.reuse_between_steps and state.factors is not None)
         if not info.converged and predicted:
             state.set_config(*saved)
+            state.factors = None
             info2 = newton(model, state, load, target, opts, reuse=False)
             info2.iterations += info.iterations
             info = info2
@@ -601,6 +606,7 @@ def solve_static(model: SpineModel, state: SpineState, load: LoadCase, opts: Sol
                 dl *= 1.5
         else:
             state.set_config(*saved)
+            state.factors = None                       # they belong to the abandoned iterate
             last_msg = info.message
             dl *= 0.5
             log.info("load step to λ=%.4f failed (%s); cutting back to Δλ=%.4g", target, info.message, dl)
