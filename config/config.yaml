@@ -12,7 +12,7 @@ passive:
   moment_Nm: 7.5                        # ROM pure moments on L1
   follower_N: 500.0                     # follower load of the FL_ cases
   combined_modes: true                  # spec §6 combined modes (unverified assignment)
-  output_steps: 2                       # recorded moment increments per case
+  output_steps: 3                       # recorded moment increments per case
   load_steps: 1                         # Newton load steps per increment (auto cut-back)
   tol_force_N: 1.0e-3                   # residual max-norm (moments / 0.01 m)
   max_iterations: 25

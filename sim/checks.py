@@ -7,6 +7,8 @@
 * ``segment_moment_checks`` — L4/5 segment under ±M flexion/extension (facet force zero in flexion,
   positive in extension) and left/right lateral bending and axial rotation (mirror-y symmetry).
 * ``follower_idp`` — IDP per disc of the full model under a follower load.
+* ``verification_table`` — the acceptance criteria of issue 3 as a table (check, value, unit,
+  criterion, status: pass / FAIL / reported), written to results/passive/verification.csv.
 """
 from __future__ import annotations
 
@@ -98,3 +100,46 @@ def follower_idp(model, ref_state, opts: SolverOptions, follower_N: float = 500.
             "idp_all_elements_MPa": {k: v / 1e6 for k, v in s["idp_all_elements_Pa"].items()},
             "rotation_deg": s["rotation_deg"], "facet_force_N": s["facet_force_N"],
             "converged": r.converged, "iterations": r.iterations, "seconds": sec}
+
+
+def verification_table(res: dict):
+    """One row per physics check of the passive model, with its criterion and status (no tuning:
+    a failing check is reported as FAIL, see docs/passive.md)."""
+    import pandas as pd
+
+    rows = []
+
+    def add(check, value, unit, criterion, ok, source):
+        status = "reported" if ok is None else ("pass" if ok else "FAIL")
+        rows.append({"check": check, "value": value, "unit": unit, "criterion": criterion, "status": status,
+                     "source": source})
+
+    c = res.get("compression_L45")
+    if c:
+        r = c["ratio_idp_over_F_per_A"]
+        add("IDP/(F/A), isolated L4/5, 1000 N axial", r, "-", "1.2-1.8 (in vitro ~1.5)",
+            c["converged"] and 1.2 <= r <= 1.8, "Nachemson 1960; Brinckmann & Grootenboer 1991")
+        add("IDP, isolated L4/5, 1000 N axial", c["idp_MPa"], "MPa", "", None, "this model")
+        add("axial displacement, isolated L4/5, 1000 N", c["axial_displacement_mm"], "mm", "", None, "this model")
+    s = res.get("segment_L45_moments")
+    if s:
+        cases = s["cases"]
+        fl = sum(cases["flexion"]["facet_force_N"].values())
+        ex = sum(cases["extension"]["facet_force_N"].values())
+        m = s["moment_Nm"]
+        add(f"facet force, L4/5 flexion {m:g} N m", fl, "N", "= 0", cases["flexion"]["converged"] and fl == 0.0,
+            "issue 3")
+        add(f"facet force, L4/5 extension {m:g} N m", ex, "N", "> 0", cases["extension"]["converged"] and ex > 0.0,
+            "issue 3")
+        for k, v in s["symmetry"].items():
+            e = v["relative_error_main_axis"]
+            add(f"mirror symmetry, L4/5 {k.replace('_', ' ')} (relative error, main axis)", e, "-", "< 0.01",
+                e < 0.01, "issue 3")
+        for d, v in cases.items():
+            if not v["converged"]:
+                add(f"L4/5 {d.replace('_', ' ')} {m:g} N m converged", 0, "-", "converged", False, "issue 3")
+    f = res.get("follower_500N")
+    if f:
+        add(f"IDP L4/5, full model, {f['follower_N']:g} N follower load", f["idp_MPa"].get("L45", float("nan")),
+            "MPa", "", None if f["converged"] else False, "this model")
+    return pd.DataFrame(rows, columns=["check", "value", "unit", "criterion", "status", "source"])

@@ -59,6 +59,7 @@ def run_rom_stage(record, cfg: dict, out: dict, reference_table: str | Path | No
     bar.close()
     with atomic_path(out["rom"]) as tmp:
         rom.to_csv(tmp, index=False, float_format="%.6g")
+    Path(out["rom"]).with_suffix(".partial.csv").unlink(missing_ok=True)
     plot_rom(rom, out["curves"], out["levels"])
     if reference_table is not None and Path(reference_table).exists():
         cmp = compare(rom, reference_table)
@@ -82,7 +83,7 @@ def run_rom_stage(record, cfg: dict, out: dict, reference_table: str | Path | No
     write_json(out["summary"], summary)
 
 
-def run_checks_stage(record, cfg: dict, out_path) -> None:
+def run_checks_stage(record, cfg: dict, out_path, verification_path=None) -> None:
     from tqdm import tqdm
 
     from preprocessing.passive_model import load_passive_spine
@@ -106,6 +107,10 @@ def run_checks_stage(record, cfg: dict, out_path) -> None:
     bar.update(1)
     bar.close()
     write_json(out_path, res)
+    if verification_path is not None:
+        from .checks import verification_table
+        with atomic_path(verification_path) as tmp:
+            verification_table(res).to_csv(tmp, index=False, float_format="%.4g")
 
 
 def run_benchmark_stage(record, cfg: dict, out_path) -> None:

@@ -205,14 +205,18 @@ def plot_rom(rom, path_curves: str | Path, path_levels: str | Path) -> None:
                     continue
                 sub = sub.drop_duplicates("moment_Nm", keep="last")
                 x = SIGN[d] * sub.moment_Nm.to_numpy()
-                ax.plot(np.r_[0.0, x], np.r_[0.0, sub[PLANE[d]].to_numpy()], style, ms=3,
+                y = sub[PLANE[d]].to_numpy()
+                if not np.any(sub.moment_Nm.to_numpy() == 0):      # FL cases have their own 0 N m point
+                    x, y = np.r_[0.0, x], np.r_[0.0, y]
+                ax.plot(x, y, style, ms=3,
                         color="C0" if fl == 0 else "C1", label=f"FL {fl:.0f} N" if d == dirs[0] else None)
         ax.set_title(f"L1–S1 {title}")
         ax.set_xlabel("moment [N m] (signed)")
         ax.set_ylabel("rotation [deg]")
         ax.axhline(0, color="0.7", lw=0.5)
         ax.axvline(0, color="0.7", lw=0.5)
-        ax.legend(fontsize=8)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8)
     fig.tight_layout()
     save_figure(fig, path_curves, dpi=130)
     fig, axes = plt.subplots(1, 3, figsize=(13, 4.2))
@@ -228,6 +232,7 @@ def plot_rom(rom, path_curves: str | Path, path_levels: str | Path) -> None:
         ax.set_xticks(np.arange(5), levels)
         ax.set_title(f"per-level rotation, {title}")
         ax.set_ylabel("rotation [deg]")
-        ax.legend(fontsize=6)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=6)
     fig.tight_layout()
     save_figure(fig, path_levels, dpi=130)

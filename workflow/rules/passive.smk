@@ -35,6 +35,7 @@ rule passive_idp_checks:
         record=REFERENCE_RECORD,
     output:
         checks=f"{PASSIVE_DIR}/idp_checks.json",
+        verification=f"{PASSIVE_DIR}/verification.csv",
     params:
         cfg=PASSIVE_CFG,
     log:
@@ -54,6 +55,8 @@ rule passive_benchmark:
         benchmark=f"{PASSIVE_DIR}/benchmark.json",
     params:
         cfg=PASSIVE_CFG,
+    # all cores: the timings are only meaningful when nothing else runs beside it
+    threads: workflow.cores
     log:
         "logs/passive/passive_benchmark.log",
     conda:
@@ -69,4 +72,5 @@ rule passive_validation:
         rules.passive_rom.output.levels,
         rules.passive_rom.output.summary,
         rules.passive_idp_checks.output.checks,
+        rules.passive_idp_checks.output.verification,
         rules.passive_benchmark.output.benchmark,
