@@ -19,6 +19,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.image as mpimg  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from matplotlib.backends.backend_pdf import PdfPages  # noqa: E402
 
@@ -103,7 +104,7 @@ def _format_cell(v) -> str:
             return ""
         return f"{v:.4g}"
     s = str(v)
-    return s if len(s) <= 40 else s[:37] + "..."
+    return s if len(s) <= 70 else s[:67] + "..."
 
 
 def _table_pages(pdf: PdfPages, title: str, df: pd.DataFrame, note: str | None = None,
@@ -124,8 +125,12 @@ def _table_pages(pdf: PdfPages, title: str, df: pd.DataFrame, note: str | None =
         ax.axis("off")
         cells = [[_format_cell(v) for v in row] for row in chunk.itertuples(index=False)]
         if cells:
-            tab = ax.table(cellText=cells, colLabels=[str(c) for c in chunk.columns], loc="upper center",
-                           cellLoc="left")
+            labels = [str(c) for c in chunk.columns]
+            # column widths follow the longest text of each column
+            chars = [max([len(labels[j])] + [len(r[j]) for r in cells]) for j in range(len(labels))]
+            widths = np.clip(np.asarray(chars, float) + 2, 10, 70)
+            tab = ax.table(cellText=cells, colLabels=labels, loc="upper center", cellLoc="left",
+                           colWidths=list(widths / widths.sum()))
             tab.auto_set_font_size(False)
             tab.set_fontsize(6.5)
             tab.scale(1.0, 1.25)

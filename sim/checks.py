@@ -52,11 +52,19 @@ def compression_check(data, options: SpineOptions, opts: SolverOptions, force_N:
     idp = s["idp_Pa"]["L45"]
     kin = asm.kin
     disp = kin.o[3] - kin_ref.o[3]
+    # a second, volume-based area for comparison only (the check uses the end-plate area A):
+    # disc volume / disc height = the mean transverse section (the disc bulges beyond its end plates)
+    blk = model.block("disc L45")
+    h0 = float(np.linalg.norm(np.asarray(blk.X0)[blk.info["top_nodes"]].mean(0)
+                              - np.asarray(blk.X0)[blk.info["bottom_nodes"]].mean(0)))
+    A_mean = float(np.sum(blk.solid.V0)) / h0
     return {"level": "L45", "force_N": force_N, "area_mm2": A * 1e6, "idp_MPa": idp / 1e6,
             "idp_reference_MPa": idp0 / 1e6, "idp_all_elements_MPa": s["idp_all_elements_Pa"]["L45"] / 1e6,
             "nominal_stress_MPa": force_N / A / 1e6, "ratio_idp_over_F_per_A": idp * A / force_N,
             "ratio_increment": (idp - idp0) * A / force_N, "in_vitro_ratio": 1.5, "acceptance": [1.2, 1.8],
             "within_acceptance": bool(1.2 <= idp * A / force_N <= 1.8),
+            "disc_height_reference_mm": h0 * 1e3, "area_mean_section_mm2": A_mean * 1e6,
+            "ratio_with_mean_section_area": idp * A_mean / force_N,
             "axial_displacement_mm": float(-disp @ n * 1e3), "rotation_deg": s["rotation_deg"]["L45"],
             "facet_force_N": s["facet_force_N"], "converged": r.converged, "iterations": r.iterations,
             "seconds": sec, "reference_history": rref.history, "history": r.history}
@@ -119,6 +127,9 @@ def verification_table(res: dict):
         r = c["ratio_idp_over_F_per_A"]
         add("IDP/(F/A), isolated L4/5, 1000 N axial", r, "-", "1.2-1.8 (in vitro ~1.5)",
             c["converged"] and 1.2 <= r <= 1.8, "Nachemson 1960; Brinckmann & Grootenboer 1991")
+        if "ratio_with_mean_section_area" in c:
+            add("IDP/(F/A), A = disc volume / height (not the criterion's A)",
+                c["ratio_with_mean_section_area"], "-", "", None, "this model")
         add("IDP, isolated L4/5, 1000 N axial", c["idp_MPa"], "MPa", "", None, "this model")
         add("axial displacement, isolated L4/5, 1000 N", c["axial_displacement_mm"], "mm", "", None, "this model")
     s = res.get("segment_L45_moments")
