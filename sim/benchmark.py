@@ -148,7 +148,7 @@ def scaling(sizes=(12, 17, 24, 34), layers: int = 6) -> list[dict]:
         x = X + np.random.default_rng(0).normal(scale=2e-5, size=X.shape)
         te, r = _t(fe.evaluate, solid, x, True, repeat=2)
         free = np.flatnonzero((X[:, 2] > 1e-9) & (X[:, 2] < 0.010 - 1e-9))
-        fd = (3 * free[:, None] + np.arange(3)).ravel()
+        fd = solver._dofs(free)
         K = sp.csr_matrix(r.K)[fd][:, fd]
         tf, lu = _t(solver.factorise_block, K, repeat=2)
         rows.append({"elements": int(len(conn)), "free_dofs": int(fd.size), "evaluate_tangent_s": te,

@@ -19,7 +19,7 @@ import numpy as np
 
 from .loads import LoadCase, PointForce, moment_in_load_frame
 from .multibody import kinematics
-from .outputs import summarise
+from .outputs import disc_height, summarise
 from .solver import SolverOptions, assemble, clone_state, reference_state, solve_static
 from .spine import SpineOptions, build_spine_model
 
@@ -55,8 +55,7 @@ def compression_check(data, options: SpineOptions, opts: SolverOptions, force_N:
     # a second, volume-based area for comparison only (the check uses the end-plate area A):
     # disc volume / disc height = the mean transverse section (the disc bulges beyond its end plates)
     blk = model.block("disc L45")
-    h0 = float(np.linalg.norm(np.asarray(blk.X0)[blk.info["top_nodes"]].mean(0)
-                              - np.asarray(blk.X0)[blk.info["bottom_nodes"]].mean(0)))
+    h0 = disc_height(blk, np.asarray(blk.X0))
     A_mean = float(np.sum(blk.solid.V0)) / h0
     return {"level": "L45", "force_N": force_N, "area_mm2": A * 1e6, "idp_MPa": idp / 1e6,
             "idp_reference_MPa": idp0 / 1e6, "idp_all_elements_MPa": s["idp_all_elements_Pa"]["L45"] / 1e6,

@@ -145,7 +145,8 @@ class SDFGrid:
         continuous across the box faces (a node that slides out of the box while in contact keeps
         its force; with "no contact outside" the force would jump and Newton stall). Its gradient is
         ∇d(c) + P H(c)(y − c) and its Hessian H P + P H − P H P, with P selecting the axes along which
-        y is inside (the spline's third derivatives are left out: exact for fields up to quadratic). ``extrapolate=False``: d = +inf outside (used while building the grid).
+        y is inside (the spline's third derivatives are left out: exact for fields up to quadratic).
+        ``extrapolate=False``: d = +inf outside (used while building the grid).
         """
         y = np.atleast_2d(y)
         s = (y - self.origin) / self.spacing

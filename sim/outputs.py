@@ -85,11 +85,12 @@ def ligament_forces(blk, ev) -> dict:
     return {name: float(np.sum(r.tension)) for name, r in ev.strands.items()}
 
 
-def disc_height(model: SpineModel, blk, ev) -> float:
-    """Distance between the centroids of the bonded top and bottom node sets [m] (at the reference
-    it is the mean disc height; in bending, the height at the centre)."""
+def disc_height(blk, X: np.ndarray) -> float:
+    """Distance between the centroids of the bonded top and bottom node sets of a disc block at
+    positions X [m] (at the file geometry it is the mean disc height; in bending, the height at the
+    centre)."""
     top, bot = blk.info["top_nodes"], blk.info["bottom_nodes"]
-    return float(np.linalg.norm(ev.X[top].mean(0) - ev.X[bot].mean(0)))
+    return float(np.linalg.norm(X[top].mean(0) - X[bot].mean(0)))
 
 
 def summarise(model: SpineModel, asm, kin_ref) -> dict:
@@ -101,7 +102,7 @@ def summarise(model: SpineModel, asm, kin_ref) -> dict:
                                  if model.mb.dof_of_body[b] >= 0}}
     for blk, ev in zip(model.blocks, asm.blocks):
         if blk.kind == "disc":
-            res["disc_height_m"][blk.level] = disc_height(model, blk, ev)
+            res["disc_height_m"][blk.level] = disc_height(blk, ev.X)
             a, b = idp(model, blk, ev)
             res["idp_Pa"][blk.level] = a
             res["idp_all_elements_Pa"][blk.level] = b

@@ -67,7 +67,7 @@ class SolverOptions:
     max_translation_m: float = 1.0e-2
     predictor: bool = False
     reuse_between_steps: bool = True     # start a load step with the factors of the previous one
-    overshoot: float = 0.5      # line search: accept α when G(α) ≥ −overshoot·G(0) (full step) or |G(α)| ≤ overshoot·G(0)
+    overshoot: float = 0.5      # line search tolerance on G(α)/G(0), see _line_search
     alpha_rayleigh: float = 2.0          # mass damping on FE nodes [1/s], spec §3.7
 
 
@@ -345,12 +345,11 @@ def factorise(model: SpineModel, asm: Assembly, state: SpineState) -> Factors:
     mb = model.mb
     n = model.n_rigid
     A = asm.K_ext.copy()
-    done = {k: _condense_block(ev) for k, (blk, ev) in enumerate(zip(model.blocks, asm.blocks)) if blk.n_free}
     lus, Zs, Krfs = [], [], []
-    for k, (blk, ev) in enumerate(zip(model.blocks, asm.blocks)):
+    for blk, ev in zip(model.blocks, asm.blocks):
         idx = np.concatenate([np.arange(6 * mb.dof_of_body[b], 6 * mb.dof_of_body[b] + 6) for b in blk.bodies]) \
             if blk.bodies else np.zeros(0, np.int64)
-        lu, Z, S = done.get(k, (None, None, ev.Krr))
+        lu, Z, S = _condense_block(ev) if blk.n_free else (None, None, ev.Krr)
         lus.append(lu)
         Zs.append(Z)
         Krfs.append(ev.Krf)
@@ -493,8 +492,6 @@ def _line_search(model, state: SpineState, asm: Assembly, dr, du, load, lam, opt
                     Glo *= 0.5
                 side = -1
         state.set_config(*old)
-        if hi is None:                                  # only possible after a short full step: accept it
-            break
         if Ghi is None:
             a = 0.5 * (lo + hi)
         else:

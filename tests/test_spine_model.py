@@ -239,14 +239,15 @@ def test_newton_converges_quadratically(seg):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="known model discrepancy, not tuned: the passive model gives IDP/(F/A) = 1.13 "
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason="known model discrepancy, not tuned: the passive model gives IDP/(F/A) = 1.13 "
                    "(IDP 0.69 MPa, A = 1631 mm², 1000 N on isolated L4/5) vs 1.2-1.8 in vitro; strict, so it "
                    "alerts when the model changes")
 def test_idp_ratio_under_1000N_compression(data, sdf_cache):
     from sim.checks import compression_check
     out = compression_check(data, _opts(sdf_cache, sdf_spacing_m=0.25e-3), solver.SolverOptions())
     print("compression check:", {k: v for k, v in out.items() if "history" not in k})
-    assert out["converged"]
+    if not out["converged"]:                   # a real failure, not the expected one (raises=AssertionError)
+        pytest.fail(f"compression check did not converge: {out['history'][-1]}")
     assert 1.2 <= out["ratio_idp_over_F_per_A"] <= 1.8, out["ratio_idp_over_F_per_A"]
 
 
