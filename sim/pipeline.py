@@ -46,7 +46,6 @@ def run_rom_stage(record, cfg: dict, out: dict, reference_table: str | Path | No
     from .spine import build_spine_model
 
     so, opts = options_from_config(cfg)
-    workers = int(cfg.get("workers", 1))
     t0 = time.perf_counter()
     model = build_spine_model(load_passive_spine(_geometry(record)), so)
     ref, rres = reference_state(model, opts)
@@ -54,12 +53,13 @@ def run_rom_stage(record, cfg: dict, out: dict, reference_table: str | Path | No
     cases = default_cases(float(cfg.get("moment_Nm", 7.5)), float(cfg.get("follower_N", 500.0)),
                           bool(cfg.get("combined_modes", True)))
     bar = tqdm(total=len(cases), desc="ROM cases")
+    partial = Path(out["rom"]).with_suffix(".partial.csv")      # progress file, removed when done
     rom = run_rom(model, ref, cases, opts, int(cfg.get("output_steps", 5)), progress=lambda c: bar.update(1),
-                  workers=workers, partial=Path(out["rom"]).with_suffix(".partial.csv"))
+                  workers=int(cfg.get("workers", 1)), partial=partial)
     bar.close()
     with atomic_path(out["rom"]) as tmp:
         rom.to_csv(tmp, index=False, float_format="%.6g")
-    Path(out["rom"]).with_suffix(".partial.csv").unlink(missing_ok=True)
+    partial.unlink(missing_ok=True)
     plot_rom(rom, out["curves"], out["levels"])
     if reference_table is not None and Path(reference_table).exists():
         cmp = compare(rom, reference_table)

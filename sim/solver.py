@@ -66,7 +66,6 @@ class SolverOptions:
     max_rotation_rad: float = 0.1
     max_translation_m: float = 1.0e-2
     predictor: bool = False
-    reuse_between_steps: bool = True     # start a load step with the factors of the previous one
     overshoot: float = 0.5      # line search tolerance on G(α)/G(0), see _line_search
     alpha_rayleigh: float = 2.0          # mass damping on FE nodes [1/s], spec §3.7
 
@@ -579,7 +578,7 @@ def solve_static(model: SpineModel, state: SpineState, load: LoadCase, opts: Sol
         predicted = _predict(model, state, load, target) if opts.predictor else False
         # the factors left by the previous converged step belong to (nearly) this configuration: the
         # first iteration of the next step reuses them (modified Newton refactorises if it is slow)
-        info = newton(model, state, load, target, opts, reuse=opts.reuse_between_steps and state.factors is not None)
+        info = newton(model, state, load, target, opts, reuse=state.factors is not None)
         if not info.converged and predicted:
             state.set_config(*saved)
             state.factors = None
