@@ -29,7 +29,7 @@ lint: $(STAMP)
 	$(BIN)/snakemake -n all
 
 bench: $(STAMP)
-	$(BIN)/python -m sim.benchmark
+	$(BIN)/python -m sim.benchmarks.passive
 
 clean-venv:
 	rm -rf $(VENV)

@@ -23,7 +23,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from matplotlib.backends.backend_pdf import PdfPages  # noqa: E402
 
-from preprocessing.fileio import atomic_path  # noqa: E402
+from preprocessing.core.fileio import atomic_path  # noqa: E402
 
 A4 = (8.27, 11.69)  # inches, portrait
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from preprocessing import reference_data
+from preprocessing.acquisition import reference_data
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -4,7 +4,7 @@ Objective (paper): the unnormalised modified-DTW distances between each plane co
 polynomial reference curve and of the simulated virtual LAL41 trajectory, summed unweighted over
 coordinates (and over directions in the combined fit); millimetres.
 
-Simulated trajectory of a direction: the AP chain (:mod:`sim.abdominal_chain`) driven by the three
+Simulated trajectory of a direction: the AP chain (:mod:`preprocessing.mocap.chain`) driven by the three
 thorax-vs-pelvis angles ``alpha_ref(tau)`` averaged along the DTW alignment of that reference curve
 (primary angle plus the subjects' small off-plane motion, which matters because phi is driven by
 alpha_x + alpha_z), each smoothed by the same BIC polynomial fit as the marker reference curves (the
@@ -26,14 +26,14 @@ from dataclasses import dataclass
 import numpy as np
 from tqdm import tqdm
 
-from sim.abdominal_chain import (DEG, DIRECTION_COEFFICIENTS, APChainGeometry, APCoefficients,
+from preprocessing.mocap.chain import (DEG, DIRECTION_COEFFICIENTS, APChainGeometry, APCoefficients,
                                  marker_from_trunk_angles)
 
-from .dtw import accumulated_cost, local_cost
-from .kinematics import ROM_DEG
-from .markers import AXIS_INDEX, DIRECTIONS, FIT_MARKER
-from .pattern_search import PatternSearchOptions, pattern_search
-from .polyfit import fit_polynomial
+from preprocessing.mocap.dtw import accumulated_cost, local_cost
+from preprocessing.mocap.kinematics import ROM_DEG
+from preprocessing.mocap.markers import AXIS_INDEX, DIRECTIONS, FIT_MARKER
+from preprocessing.mocap.pattern_search import PatternSearchOptions, pattern_search
+from preprocessing.mocap.polyfit import fit_polynomial
 
 log = logging.getLogger(__name__)
 NAMES = APCoefficients.names()

@@ -7,7 +7,7 @@ File layout of a cohort folder::
     <subject>_lateral_bending.c3d
     <subject>_axial_rotation.c3d
 
-Validation (each failure raises :class:`~preprocessing.errors.LSSInputError` naming file and item):
+Validation (each failure raises :class:`~preprocessing.core.errors.LSSInputError` naming file and item):
 
 * file unreadable / not C3D; point rate missing or <= 0;
 * a marker of :data:`~preprocessing.mocap.markers.MARKER_NAMES` missing from ``POINT:LABELS``;
@@ -28,10 +28,10 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from preprocessing.errors import LSSInputError
-from preprocessing.fileio import atomic_path
+from preprocessing.core.errors import LSSInputError
+from preprocessing.core.fileio import atomic_path
 
-from .markers import MARKER_NAMES, MOVEMENTS, THORAX_CLUSTER, TRIANGLE_SIDE_M
+from preprocessing.mocap.markers import MARKER_NAMES, MOVEMENTS, THORAX_CLUSTER, TRIANGLE_SIDE_M
 
 UNIT_TO_M = {"mm": 1e-3, "cm": 1e-2, "m": 1.0}
 SIDECAR_COLUMNS = ("subject", "age_years", "height_m", "mass_kg", "synthetic")

@@ -8,7 +8,7 @@ Steps (methods §2.4, our concrete choices in brackets):
    (anterior) [model frame convention: x anterior, y left, z cranial];
 3. thorax (CS1 triangle) and pelvis (LIC, RIC, SACR) rotations relative to upright by least-squares
    rigid fits (Kabsch/SVD), thorax-vs-pelvis angles with the stage's Cardan sequence
-   (:func:`sim.abdominal_chain.trunk_angles`);
+   (:func:`preprocessing.mocap.chain.trunk_angles`);
 4. LAL41 expressed in the moving pelvis frame (removes the slight pelvis tilt), as displacement from
    its position at movement onset;
 5. each movement is extracted from upright standing (onset: last frame with primary angle <= 0.5 deg
@@ -24,11 +24,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from preprocessing.errors import LSSInputError
-from sim.abdominal_chain import DEG, trunk_angles
+from preprocessing.core.errors import LSSInputError
+from preprocessing.mocap.chain import DEG, trunk_angles
 
-from .c3d_io import Recording
-from .markers import AXIS_INDEX, DIRECTIONS, FIT_MARKER, PELVIS_CLUSTER, THORAX_CLUSTER
+from preprocessing.mocap.c3d_io import Recording
+from preprocessing.mocap.markers import AXIS_INDEX, DIRECTIONS, FIT_MARKER, PELVIS_CLUSTER, THORAX_CLUSTER
 
 ROM_DEG = {"flexion": 30.0, "extension": 20.0, "lateral_bending": 15.0, "axial_rotation": 10.0}
 

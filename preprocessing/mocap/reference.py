@@ -18,14 +18,14 @@ from pathlib import Path
 
 import numpy as np
 
-from preprocessing.errors import LSSInputError
-from preprocessing.fileio import atomic_path, write_json
+from preprocessing.core.errors import LSSInputError
+from preprocessing.core.fileio import atomic_path, write_json
 
-from .c3d_io import cohort_files, read_c3d, read_sidecar
-from .dtw import dtw_reference
-from .kinematics import MovementCurve, extract_movement, process_recording
-from .markers import DIRECTIONS
-from .polyfit import fit_polynomial
+from preprocessing.mocap.c3d_io import cohort_files, read_c3d, read_sidecar
+from preprocessing.mocap.dtw import dtw_reference
+from preprocessing.mocap.kinematics import MovementCurve, extract_movement, process_recording
+from preprocessing.mocap.markers import DIRECTIONS
+from preprocessing.mocap.polyfit import fit_polynomial
 
 log = logging.getLogger(__name__)
 

@@ -4,11 +4,11 @@ A kinematic trunk model writes one C3D per subject and movement:
 
 * the thorax (CS1 triangle) rotates relative to the pelvis about the lumbar centre of rotation of the
   model's thorax target frame (x = -0.015 m, z = 0.1 m, methods §2.6), trunk-angle convention of
-  :func:`sim.abdominal_chain.trunk_rotation`; small off-plane coupling (random, ~3 % of the primary
+  :func:`preprocessing.mocap.chain.trunk_rotation`; small off-plane coupling (random, ~3 % of the primary
   angle);
 * the pelvis is nearly still: it tilts with 3-8 % of the trunk angle about a point 0.1 m below the
   origin (hip level);
-* LAL41-43 move with the abdominal plate of the AP chain (:mod:`sim.abdominal_chain`) driven by the
+* LAL41-43 move with the abdominal plate of the AP chain (:mod:`preprocessing.mocap.chain`) driven by the
   true coefficient set (default Table 3), in the pelvis frame;
 * SPP4 follows 35 % of the trunk rotation about the L5/S1 origin;
 * per-subject anthropometric scaling s = height / cohort mean height (so the cohort mean equals the
@@ -28,11 +28,11 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.abdominal_chain import (DEG, TABLE3, APChainGeometry, APCoefficients, marker_from_trunk_angles,
+from preprocessing.mocap.chain import (DEG, TABLE3, APChainGeometry, APCoefficients, marker_from_trunk_angles,
                                  rot_z, trunk_rotation)
 
-from .c3d_io import Subject, write_c3d, write_sidecar
-from .markers import MARKER_NAMES, MOVEMENTS
+from preprocessing.mocap.c3d_io import Subject, write_c3d, write_sidecar
+from preprocessing.mocap.markers import MARKER_NAMES, MOVEMENTS
 
 log = logging.getLogger(__name__)
 

@@ -14,7 +14,7 @@ Public API (SI units throughout; details and derivations in docs/fe.md)::
     prepare(X (n,3) m, conn (ne,k) 0-based, cell_type "hex8"|"wedge6", material_index (ne,),
             materials tuple, *, element_ids=None, source=None,
             volumetric="mean_dilatation"|"gauss") -> SolidModel
-        raises preprocessing.errors.LSSInputError naming the element (file id if element_ids given)
+        raises preprocessing.core.errors.LSSInputError naming the element (file id if element_ids given)
         for out-of-range / repeated nodes and det(dX/dξ) <= 0 at any Gauss point.
     SolidModel: X, conn, cell_type, material_index, materials, element_ids, volumetric, ref,
         dNdX (ne,ng,k,3), wdetJ0 (ne,ng) m³, V0 (ne,) m³, bulk (ne,) Pa, edofs (ne,3k),
@@ -36,12 +36,12 @@ Public API (SI units throughout; details and derivations in docs/fe.md)::
     write_vtu(path, model, x=None, point_data=None, cell_data=None) -> Path   (sim.fe.export)
 
 Node order of the cells follows the ANSYS ``.elem`` files (see sim.fe.elements). Benchmark:
-``python -m sim.fe.bench``.
+``python -m sim.benchmarks.fe``.
 """
-from .assembly import SolidModel, SolidResult, cauchy_stress, evaluate, lumped_mass, nodal_pressure, prepare
-from .elements import HEX8, REFERENCE_ELEMENTS, WEDGE6, ReferenceElement
-from .export import write_vtu
-from .materials import AN, FACET, NP, Material, MooneyRivlin, NeoHookean, Yeoh
+from sim.fe.assembly import SolidModel, SolidResult, cauchy_stress, evaluate, lumped_mass, nodal_pressure, prepare
+from sim.fe.elements import HEX8, REFERENCE_ELEMENTS, WEDGE6, ReferenceElement
+from sim.fe.export import write_vtu
+from sim.fe.materials import AN, FACET, NP, Material, MooneyRivlin, NeoHookean, Yeoh
 
 __all__ = ["AN", "FACET", "HEX8", "NP", "REFERENCE_ELEMENTS", "WEDGE6", "Material", "MooneyRivlin",
            "NeoHookean", "ReferenceElement", "SolidModel", "SolidResult", "Yeoh", "cauchy_stress", "evaluate",

@@ -23,10 +23,10 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
-from preprocessing.errors import LSSInputError
+from preprocessing.core.errors import LSSInputError
 
-from .elements import REFERENCE_ELEMENTS, ReferenceElement
-from .materials import MooneyRivlin, NeoHookean, Yeoh
+from sim.fe.elements import REFERENCE_ELEMENTS, ReferenceElement
+from sim.fe.materials import MooneyRivlin, NeoHookean, Yeoh
 
 _VOLUMETRIC = ("mean_dilatation", "gauss")
 

@@ -6,9 +6,9 @@ from pathlib import Path
 import meshio
 import numpy as np
 
-from preprocessing.fileio import atomic_path
+from preprocessing.core.fileio import atomic_path
 
-from .assembly import SolidModel
+from sim.fe.assembly import SolidModel
 
 # VTK cell names and the permutation from our node order (sim.fe.elements) to VTK's.
 # VTK_HEXAHEDRON uses the same order as ANSYS/ours. VTK_WEDGE expects the (0,1,2) face normal to

@@ -1,6 +1,6 @@
 # Abdominal-plate kinematics from motion capture (issue 5; methods section 2.4, Table 3, Eq. 2).
 # Package code: preprocessing/mocap/ (C3D I/O, synthetic cohort, DTW, polynomial fits, pattern search,
-# AP fit), sim/abdominal_chain.py (AP chain), sim/lumbar_wrap.py (lumbar wrapping chain).
+# AP fit), preprocessing/mocap/chain.py (AP chain), sim/bodies/lumbar_wrap.py (lumbar wrapping chain).
 # Files, columns and units: docs/abdominal.md. Default input: the SYNTHETIC cohort (labelled so in
 # every file name below and in the files' metadata).
 

@@ -1,7 +1,7 @@
 # Shared helpers: config validation and stage bookkeeping. Included first by the Snakefile.
 from pathlib import Path
 
-from preprocessing.configuration import validate_config
+from preprocessing.core.configuration import validate_config
 
 SCHEMAS = Path(workflow.basedir) / "workflow" / "schemas"
 validate_config(config, SCHEMAS)

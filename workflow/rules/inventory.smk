@@ -1,6 +1,6 @@
 # Inventory of the imported inputs: per-disc node/element counts and volumes, fibre strands per
 # layer and region, ligament springs/strands per level, facet meshes, muscle fascicles per group
-# and side. Package code: preprocessing/inventory.py (readers documented in docs/importers.md).
+# and side. Package code: preprocessing/acquisition/inventory.py (readers documented in docs/importers.md).
 
 
 rule inventory:

@@ -1,7 +1,7 @@
 # Muscle model completion, issue 4 stages 5-8: completion (mirrored left side, sacral points,
 # substitute thorax, abdomen, transversus abdominis), auxiliary bodies, musculotendon parameters,
 # outputs (muscle table + schema, OpenSim model, QA figures). Package code:
-# preprocessing/muscle_completion.py, transversus.py, thorax_substitute.py, auxiliary_bodies.py,
+# preprocessing/muscle_model/completion.py, transversus.py, thorax_substitute.py, auxiliary_bodies.py,
 # musculotendon.py, muscle_table.py, osim_export.py; files and columns in docs/muscle_model.md.
 # The aggregate rule `registration` (all issue-4 outputs) is defined here.
 

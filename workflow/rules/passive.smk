@@ -1,5 +1,5 @@
 # Passive hybrid FE-multibody L1-S1 spine (issue 3): ROM, IDP/facet/symmetry checks, benchmark.
-# Package code: sim/multibody.py, springs.py, contact.py, spine.py, loads.py, solver.py, outputs.py,
+# Package code: sim/bodies/multibody.py, springs.py, contact.py, spine.py, loads.py, solver.py, outputs.py,
 # rom.py, checks.py, benchmark.py (FE kernel: sim/fe). Files, columns and units: docs/passive.md.
 
 PASSIVE_DIR = "results/passive"

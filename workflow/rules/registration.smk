@@ -1,6 +1,6 @@
 # Registration of the reference (Christophy) muscle points onto the target (VHP) skeleton,
 # issue 4 stages 1-4: landmarks, landmark repeatability, per-bone affine/similarity transforms,
-# surface projection. Package code: preprocessing/landmarks.py, registration.py,
+# surface projection. Package code: preprocessing/registration/landmarks.py, registration.py,
 # registration_stages.py; files, columns and measured residuals in docs/registration.md.
 # The aggregate rule `registration` is defined in muscle_model.smk (it consumes
 # results/registration/registered_points.csv and transforms.json, whose layout is stable).

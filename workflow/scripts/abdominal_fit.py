@@ -5,7 +5,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(snakemake.scriptdir)))  # noqa: F821
 import _logging  # noqa: E402
 
-from preprocessing.mocap.stage import StageConfig, run_fit  # noqa: E402
+from analysis.stages.abdominal import StageConfig, run_fit  # noqa: E402
 
 log = _logging.setup(snakemake)  # noqa: F821
 inp, out = snakemake.input, snakemake.output  # noqa: F821

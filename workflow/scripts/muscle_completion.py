@@ -5,7 +5,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(snakemake.scriptdir)))  # noqa: F821
 import _logging  # noqa: E402
 
-from preprocessing.muscle_completion import run_completion  # noqa: E402
+from preprocessing.muscle_model.completion import run_completion  # noqa: E402
 
 _logging.setup(snakemake)  # noqa: F821
 run_completion(snakemake.input.record, snakemake.input.registered_points, snakemake.input.transforms,  # noqa: F821

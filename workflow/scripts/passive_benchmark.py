@@ -5,7 +5,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(snakemake.scriptdir)))  # noqa: F821
 import _logging  # noqa: E402
 
-from sim.pipeline import run_benchmark_stage  # noqa: E402
+from analysis.stages.passive import run_benchmark_stage  # noqa: E402
 
 log = _logging.setup(snakemake)  # noqa: F821
 run_benchmark_stage(snakemake.input.record, dict(snakemake.params.cfg), snakemake.output.benchmark)  # noqa: F821

@@ -5,7 +5,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(snakemake.scriptdir)))  # noqa: F821
 import _logging  # noqa: E402
 
-from preprocessing import fileio, reference_data  # noqa: E402
+from preprocessing.acquisition import reference_data
+from preprocessing.core import fileio  # noqa: E402
 
 log = _logging.setup(snakemake)  # noqa: F821
 record = reference_data.obtain(dest=Path(snakemake.output.record).parent, mirror=snakemake.params.mirror,  # noqa: F821

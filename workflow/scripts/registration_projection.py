@@ -5,8 +5,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(snakemake.scriptdir)))  # noqa: F821
 import _logging  # noqa: E402
 
-from preprocessing.registration import RegistrationConfig  # noqa: E402
-from preprocessing.registration_stages import run_projection  # noqa: E402
+from preprocessing.registration.affine import RegistrationConfig  # noqa: E402
+from analysis.stages.registration import run_projection  # noqa: E402
 
 log = _logging.setup(snakemake)  # noqa: F821
 run_projection(snakemake.input.record, snakemake.input.affine_points,  # noqa: F821

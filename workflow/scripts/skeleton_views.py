@@ -5,9 +5,9 @@ from pathlib import Path
 sys.path.insert(0, str(Path(snakemake.scriptdir)))  # noqa: F821
 import _logging  # noqa: E402
 
-from analysis.skeleton_views import reference_surfaces, target_surfaces, write_skeleton_views  # noqa: E402
-from preprocessing.passive_model import load_passive_spine  # noqa: E402
-from preprocessing.reference_data import christophy_geometry, vhp_geometry  # noqa: E402
+from analysis.figures.skeleton_views import reference_surfaces, target_surfaces, write_skeleton_views  # noqa: E402
+from preprocessing.passive.passive_model import load_passive_spine  # noqa: E402
+from preprocessing.acquisition.reference_data import christophy_geometry, vhp_geometry  # noqa: E402
 
 log = _logging.setup(snakemake)  # noqa: F821
 root = Path(snakemake.input.record).parent  # noqa: F821

@@ -1,0 +1,164 @@
+"""Obtain the pinned reference input data, checksum-verified.
+
+The manifest ``data/reference_manifest.csv`` lists every input file the pipeline uses: its path
+under ``resources/``, the upstream repository, commit and path, its SHA-256, size and licence.
+:func:`obtain` copies each file from a local mirror (``LSS_REFERENCE_MIRROR`` or an explicit
+argument) or, without a mirror, downloads the pinned upstream revision. Every file is verified;
+a mismatch raises :class:`ReferenceDataError` naming the file and both hashes. Files are written
+to a temporary name and renamed only after verification, so nothing half-written is left.
+"""
+from __future__ import annotations
+
+import hashlib
+import logging
+import os
+import shutil
+import time
+import urllib.error
+import urllib.request
+from dataclasses import dataclass
+from pathlib import Path
+
+from preprocessing.core.errors import LSSInputError, ReferenceDataError
+from preprocessing.core.fileio import atomic_path
+from preprocessing.core.tables import iter_rows
+
+PROJECT_ROOT = Path(__file__).resolve().parents[2]
+MANIFEST = PROJECT_ROOT / "data" / "reference_manifest.csv"
+DEFAULT_RESOURCES = PROJECT_ROOT / "resources"
+MIRROR_ENV = "LSS_REFERENCE_MIRROR"
+RAW_URL = "https://raw.githubusercontent.com/{repo}/{commit}/{path}"
+MANIFEST_COLUMNS = ("path", "dataset", "upstream_repo", "commit", "upstream_path", "sha256", "bytes",
+                    "licence", "licence_file")
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class ManifestEntry:
+    path: str           # relative to the resources folder (and to the mirror root)
+    dataset: str        # vhp_lss | christophy_lumbar
+    upstream_repo: str  # owner/name
+    commit: str         # 40 hex digits
+    upstream_path: str  # path inside the upstream repository
+    sha256: str
+    bytes: int
+    licence: str
+    licence_file: str
+
+    @property
+    def url(self) -> str:
+        return RAW_URL.format(repo=self.upstream_repo, commit=self.commit, path=self.upstream_path)
+
+
+def read_manifest(path: str | Path = MANIFEST) -> list[ManifestEntry]:
+    """Read and validate the manifest; errors name the file and line."""
+    path = Path(path)
+    entries = []
+    for i, row in iter_rows(path, MANIFEST_COLUMNS, "manifest"):
+        sha = row["sha256"].strip().lower()
+        if len(sha) != 64 or any(c not in "0123456789abcdef" for c in sha):
+            raise LSSInputError(path, f"bad sha256 {row['sha256']!r}", line=i, expected="64 hex digits")
+        try:
+            size = int(row["bytes"])
+        except ValueError:
+            raise LSSInputError(path, f"bad size {row['bytes']!r}", line=i, expected="an integer") from None
+        if row["path"].startswith("/") or ".." in Path(row["path"]).parts:
+            raise LSSInputError(path, f"unsafe path {row['path']!r}", line=i, expected="a relative path")
+        entries.append(ManifestEntry(row["path"], row["dataset"], row["upstream_repo"], row["commit"],
+                                     row["upstream_path"], sha, size, row["licence"], row["licence_file"]))
+    return entries
+
+
+def sha256_of(path: str | Path, chunk: int = 1 << 20) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        while block := fh.read(chunk):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _copy_from_mirror(entry: ManifestEntry, mirror: Path, tmp: Path) -> None:
+    src = mirror / entry.path
+    if not src.is_file():
+        raise ReferenceDataError(src, "missing from the reference mirror",
+                                 expected=f"file with sha256 {entry.sha256} (set {MIRROR_ENV} to the mirror root)")
+    shutil.copyfile(src, tmp)
+
+
+def _download(entry: ManifestEntry, tmp: Path, retries: int = 3, timeout: float = 60.0) -> None:
+    last: Exception | None = None
+    for attempt in range(retries):
+        try:
+            with urllib.request.urlopen(entry.url, timeout=timeout) as resp, open(tmp, "wb") as out:
+                shutil.copyfileobj(resp, out)
+            return
+        except (urllib.error.URLError, TimeoutError, OSError) as exc:
+            last = exc
+            time.sleep(1.0 + attempt)
+    raise ReferenceDataError(entry.path, f"download failed from {entry.url}: {last}",
+                             expected=f"reachable upstream, or {MIRROR_ENV} pointing to an offline mirror")
+
+
+def obtain(dest: str | Path = DEFAULT_RESOURCES, mirror: str | Path | None = None,
+           manifest: str | Path = MANIFEST, progress: bool = True) -> dict:
+    """Make ``dest`` hold every manifest file, verified. Returns a summary record.
+
+    ``mirror`` defaults to the ``LSS_REFERENCE_MIRROR`` environment variable; without it the
+    pinned upstream files are downloaded. Files already present with the right hash are kept.
+    """
+    dest = Path(dest)
+    if mirror is None:
+        mirror = os.environ.get(MIRROR_ENV) or None
+    mirror_path = Path(mirror).resolve() if mirror else None
+    if mirror_path is not None and not mirror_path.is_dir():
+        raise ReferenceDataError(mirror_path, "reference mirror folder does not exist",
+                                 expected=f"{MIRROR_ENV} naming a folder laid out like data/reference_manifest.csv")
+    entries = read_manifest(manifest)
+    t0 = time.perf_counter()
+    copied = kept = 0
+    iterator = entries
+    if progress:
+        from tqdm import tqdm
+
+        iterator = tqdm(entries, desc="reference data", unit="file")
+    for e in iterator:
+        target = dest / e.path
+        if target.is_file() and target.stat().st_size == e.bytes and sha256_of(target) == e.sha256:
+            kept += 1
+            continue
+        with atomic_path(target) as tmp:
+            if mirror_path is not None:
+                _copy_from_mirror(e, mirror_path, tmp)
+            else:
+                _download(e, tmp)
+            actual = sha256_of(tmp)
+            if actual != e.sha256:
+                raise ReferenceDataError(e.path, "checksum mismatch",
+                                         expected=f"sha256 {e.sha256}, got {actual}")
+        copied += 1
+    return {
+        "files": len(entries),
+        "copied": copied,
+        "already_present": kept,
+        "source": (str(mirror_path) if mirror_path else "upstream download") if copied
+        else "none needed (all files already present and verified)",
+        "seconds": round(time.perf_counter() - t0, 3),
+        "total_bytes": sum(e.bytes for e in entries),
+        "licences": sorted({f"{e.dataset}: {e.licence} ({e.licence_file})" for e in entries}),
+    }
+
+
+def resource_path(rel: str, root: str | Path = DEFAULT_RESOURCES) -> Path:
+    """Path of a manifest file under the resources folder (no I/O)."""
+    return Path(root) / rel
+
+
+def vhp_geometry(root: str | Path = DEFAULT_RESOURCES) -> Path:
+    """Folder of the Visible Human passive-model geometry (``…/vhp_lss/geometry``)."""
+    return Path(root) / "vhp_lss" / "geometry"
+
+
+def christophy_geometry(root: str | Path = DEFAULT_RESOURCES) -> Path:
+    """Folder of the Christophy reference muscle set and bones (``…/christophy_lumbar/geometry``)."""
+    return Path(root) / "christophy_lumbar" / "geometry"

@@ -1,0 +1,244 @@
+"""Musculotendon parameters (methods §2.3, Eq. 1) for the completed muscle set.
+
+Per fascicle:
+
+* reference PCSA: ``max_force / K_ref`` for the Christophy fascicles, with ``K_ref`` the specific
+  tension behind the reference forces (46 N/cm², methods §2.7 lists Christophy et al. 2012 among the
+  46 N/cm² models); TA: ``data/transversus_abdominis.csv``;
+* ``F0_ref = PCSA · K`` (K = model specific tension, a calibration parameter, default 100 N/cm²);
+* Eq. 1 (Correa & Pandy 2011): ``F0 = F0_ref · (b / b_ref) · (l_ref^MT / l^MT)`` with b the target
+  body mass, b_ref the reference data set's, ``l^MT`` the target neutral-pose path length and
+  ``l_ref^MT`` the reference model's (REF world, same fascicle). For TA there is no reference
+  geometry: the length ratio is 1 (stated in the table). Where a body mass is not sourced
+  (``None``), the mass ratio is 1 and the table says so;
+* neutral fibre length ``l_f = fibreRatio · l^MT`` (fiberRatio = literature fascicle/MT-length ratio,
+  spec §1.3); optimal fibre length ``l_opt = l_f · 2.8 µm / sarcomere length`` (sarcomere length
+  2.8 µm assumed optimal, methods §2.3; measured sarcomere lengths per group,
+  ``data/muscle_sarcomere_lengths.csv``);
+* tendon slack length = tendon length at the neutral pose: ``l_ts = l^MT − l_f · cos(pennation)``.
+
+Path lengths are polyline lengths through the path points; wrapping is not solved here, so for
+wrapped fascicles ``l^MT`` is the via-point polyline length (see the OpenSim cross-check).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+
+from preprocessing.core.errors import LSSInputError
+from preprocessing.core.tables import iter_rows
+from preprocessing.muscles.muscle_set import MuscleSet
+
+PROJECT_ROOT = Path(__file__).resolve().parents[2]
+SARCOMERE_CSV = PROJECT_ROOT / "data" / "muscle_sarcomere_lengths.csv"
+BODY_MASS_CSV = PROJECT_ROOT / "data" / "body_masses.csv"
+OPTIMAL_SARCOMERE_LENGTH_UM = 2.8
+CM2 = 1e-4  # m² per cm²
+N_PER_CM2 = 1e4  # Pa per N/cm²
+
+
+@dataclass(frozen=True)
+class MusculotendonSettings:
+    specific_tension_N_per_cm2: float = 100.0
+    reference_specific_tension_N_per_cm2: float = 46.0
+    optimal_sarcomere_length_um: float = OPTIMAL_SARCOMERE_LENGTH_UM
+    body_mass_kg: float | None = None
+    reference_body_mass_kg: Mapping[str, float | None] | None = None  # data set → mass
+
+    def mass_ratio(self, dataset: str) -> tuple[float, str]:
+        ref = (self.reference_body_mass_kg or {}).get(dataset)
+        if self.body_mass_kg is None or ref is None:
+            return 1.0, "b/b_ref = 1: body mass not sourced (data/body_masses.csv)"
+        return float(self.body_mass_kg) / float(ref), f"b/b_ref = {self.body_mass_kg}/{ref} kg"
+
+
+@dataclass(frozen=True)
+class MusculotendonParameters:
+    """Parameters of one fascicle, SI units (area m², force N, length m, angle rad)."""
+
+    fascicle: str
+    group: str
+    side: str
+    dataset: str
+    pcsa_m2: float
+    F0_ref_N: float
+    mass_ratio: float
+    length_ratio: float
+    max_isometric_force_N: float
+    musculotendon_length_m: float
+    reference_musculotendon_length_m: float
+    fibre_ratio: float
+    sarcomere_length_m: float
+    optimal_fibre_length_m: float
+    tendon_slack_length_m: float
+    pennation_rad: float
+    notes: str
+
+
+def load_sarcomere_lengths(path: str | Path = SARCOMERE_CSV) -> dict[str, float]:
+    """Group → sarcomere length [m]."""
+    path = Path(path)
+    out = {}
+    for i, r in iter_rows(path, ("group", "sarcomere_length_um", "source"), "sarcomere table"):
+        try:
+            v = float(r["sarcomere_length_um"])
+        except (KeyError, ValueError):
+            raise LSSInputError(path, f"bad sarcomere length {r.get('sarcomere_length_um')!r}", line=i,
+                                expected="a number in µm") from None
+        if not r.get("source", "").strip():
+            raise LSSInputError(path, "empty source", line=i, expected="a citation")
+        out[r["group"].strip()] = v * 1e-6
+    return out
+
+
+def load_body_masses(path: str | Path = BODY_MASS_CSV) -> dict[str, tuple[float | None, str]]:
+    """Subject → (mass kg or None if not sourced, source)."""
+    path = Path(path)
+    out = {}
+    for i, r in iter_rows(path, ("subject", "role", "body_mass_kg", "source"), "body mass table"):
+        s = (r.get("body_mass_kg") or "").strip()
+        try:
+            m = float(s) if s else None
+        except ValueError:
+            raise LSSInputError(path, f"bad body mass {s!r}", line=i, expected="kg or empty") from None
+        out[r["subject"].strip()] = (m, r["source"].strip())
+    return out
+
+
+def dataset_of(group: str) -> str:
+    return "bayoglu_2017" if group == "TA" else "christophy_2012"
+
+
+def compute_parameters(target: MuscleSet, reference_lengths_m: Mapping[str, float],
+                       settings: MusculotendonSettings, sarcomere_m: Mapping[str, float]) -> list[MusculotendonParameters]:
+    """Parameters for every fascicle of a target-frame set (module doc)."""
+    if target.frame != "target":
+        raise ValueError("musculotendon parameters need the target-frame muscle set")
+    K = settings.specific_tension_N_per_cm2 * N_PER_CM2
+    Kref = settings.reference_specific_tension_N_per_cm2 * N_PER_CM2
+    out = []
+    for f in target:
+        l_mt = f.path_length_m()
+        if not (l_mt > 0):
+            raise ValueError(f"{f.name}: non-positive path length {l_mt}")
+        ds = dataset_of(f.group)
+        notes = []
+        if f.group == "TA":
+            q = f.raw.get("pcsa")
+            if q is None or q.unit != "cm2":
+                raise ValueError(f"{f.name}: TA fascicle without a PCSA in cm2")
+            pcsa = q.value * CM2
+            l_ref = l_mt
+            notes.append("PCSA from data/transversus_abdominis.csv; no reference geometry: l_ref/l = 1")
+        else:
+            if not np.isfinite(f.max_force_N) or f.max_force_N <= 0:
+                raise ValueError(f"{f.name}: reference max_force missing")
+            pcsa = f.max_force_N / Kref
+            l_ref = reference_lengths_m.get(f.name)
+            if l_ref is None:
+                raise ValueError(f"{f.name}: no reference musculotendon length")
+            notes.append(f"PCSA = max_force / {settings.reference_specific_tension_N_per_cm2} N/cm2")
+        mr, mnote = settings.mass_ratio(ds)
+        notes.append(mnote)
+        F0_ref = pcsa * K
+        lr = l_ref / l_mt
+        sarc = sarcomere_m.get(f.group)
+        if sarc is None:
+            raise ValueError(f"{f.name}: no sarcomere length for group {f.group}")
+        r = f.fibre_ratio
+        if not (0 < r <= 1):
+            raise ValueError(f"{f.name}: fibre ratio {r} outside (0, 1]")
+        l_f = r * l_mt
+        l_opt = l_f * settings.optimal_sarcomere_length_um * 1e-6 / sarc
+        l_ts = l_mt - l_f * np.cos(f.pennation_rad)
+        out.append(MusculotendonParameters(
+            fascicle=f.name, group=f.group, side=f.side, dataset=ds, pcsa_m2=pcsa, F0_ref_N=F0_ref, mass_ratio=mr,
+            length_ratio=lr, max_isometric_force_N=F0_ref * mr * lr, musculotendon_length_m=l_mt,
+            reference_musculotendon_length_m=l_ref, fibre_ratio=r, sarcomere_length_m=sarc,
+            optimal_fibre_length_m=l_opt, tendon_slack_length_m=float(l_ts), pennation_rad=f.pennation_rad,
+            notes="; ".join(notes)))
+    return out
+
+
+def reference_lengths(reference_world_right: MuscleSet) -> dict[str, float]:
+    """Right-side REF world path lengths, also keyed by the mirrored left names (the left is the mirror)."""
+    if reference_world_right.frame not in ("reference_world", "reference_tgt_axes"):
+        raise ValueError("reference lengths need a REF world frame")
+    out = {}
+    for f in reference_world_right.select(side="R"):
+        L = f.path_length_m()
+        out[f.name] = L
+        if f.name.endswith("_r"):
+            out[f.name[:-2] + "_l"] = L
+    return out
+
+
+def group_summary(params: list[MusculotendonParameters]) -> list[dict]:
+    """Per group and side: count, ΣF0, ΣPCSA, mean l_opt, mean l_MT."""
+    rows: dict[tuple[str, str], dict] = {}
+    for p in params:
+        r = rows.setdefault((p.group, p.side), {"group": p.group, "side": p.side, "fascicles": 0,
+                                                 "sum_F0_N": 0.0, "sum_pcsa_cm2": 0.0, "_lopt": [], "_lmt": []})
+        r["fascicles"] += 1
+        r["sum_F0_N"] += p.max_isometric_force_N
+        r["sum_pcsa_cm2"] += p.pcsa_m2 / CM2
+        r["_lopt"].append(p.optimal_fibre_length_m)
+        r["_lmt"].append(p.musculotendon_length_m)
+    out = []
+    for r in rows.values():
+        r["mean_optimal_fibre_length_m"] = float(np.mean(r.pop("_lopt")))
+        r["mean_musculotendon_length_m"] = float(np.mean(r.pop("_lmt")))
+        out.append(r)
+    return out
+
+
+def settings_from_config(cfg: Mapping | None) -> MusculotendonSettings:
+    """Settings from the ``muscle_model:`` config section (schema defaults apply when keys are absent).
+
+    Body masses left ``null`` in the config are taken from ``data/body_masses.csv`` (empty there = not
+    sourced, mass ratio 1)."""
+    cfg = dict(cfg or {})
+    ref = dict(cfg.get("reference_body_mass_kg") or {})
+    table = load_body_masses()                    # data/body_masses.csv; the config overrides it
+    if cfg.get("body_mass_kg") is None:
+        cfg["body_mass_kg"] = table.get("visible_human_male", (None, ""))[0]
+    for k in ("christophy_2012", "bayoglu_2017"):
+        if ref.get(k) is None:
+            ref[k] = table.get(k, (None, ""))[0]
+    return MusculotendonSettings(
+        specific_tension_N_per_cm2=float(cfg.get("specific_tension_N_per_cm2", 100.0)),
+        reference_specific_tension_N_per_cm2=float(cfg.get("reference_specific_tension_N_per_cm2", 46.0)),
+        optimal_sarcomere_length_um=float(cfg.get("optimal_sarcomere_length_um", OPTIMAL_SARCOMERE_LENGTH_UM)),
+        body_mass_kg=cfg.get("body_mass_kg"),
+        reference_body_mass_kg={"christophy_2012": ref.get("christophy_2012"), "bayoglu_2017": ref.get("bayoglu_2017")})
+
+
+def run_musculotendon(muscles_csv: str | Path, reference_lengths_csv: str | Path, out: Mapping[str, str | Path],
+                      cfg: Mapping | None = None):
+    """Stage 7: parameters; ``out`` keys: table (CSV), schema (JSON), summary (CSV)."""
+    import logging
+
+    import pandas as pd
+
+    from preprocessing.muscle_model.muscle_table import group_summary_frame, write_muscle_table
+    from preprocessing.muscles.muscle_set import MuscleSet
+
+    log = logging.getLogger(__name__)
+    cfg = dict(cfg or {})
+    muscles = MuscleSet.from_frame(pd.read_csv(muscles_csv, keep_default_na=False, na_values=[""]), frame="target",
+                                   source=str(muscles_csv))
+    lref = pd.read_csv(reference_lengths_csv)
+    lengths = dict(zip(lref["fascicle"].astype(str), lref["reference_musculotendon_length_m"].astype(float)))
+    params = compute_parameters(muscles, lengths, settings_from_config(cfg), load_sarcomere_lengths())
+    write_muscle_table(muscles, params, out["table"], out["schema"])
+    summary = group_summary_frame(muscles, params, bool(cfg.get("include_ta", True)))
+    from preprocessing.core.fileio import atomic_path
+
+    with atomic_path(out["summary"]) as tmp:
+        summary.to_csv(tmp, index=False, float_format="%.9g")
+    tot = {s: float(summary.loc[summary["side"] == s, "sum_F0_N"].sum()) for s in ("R", "L")}
+    log.info("musculotendon parameters: %d fascicles, total F0 per side %s N", len(params), tot)
+    return params

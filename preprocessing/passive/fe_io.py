@@ -1,0 +1,374 @@
+"""Readers for the ANSYS-style FE files of the VHP disc and legacy facet meshes (spec §2.1–§2.5).
+
+* ``.node``  — ``id x y z [ignored …]``, ids 1-based, not necessarily contiguous, metres.
+* ``.elem``  — 14 integer columns ``I J K L M N O P MAT TYPE REAL SECNUM ESYS ELEM_ID``; node ids ≤ 0
+  (the ``0 0`` padding of wedges) and repeated ids are dropped; 8 unique nodes = hex8, 6 = wedge6.
+* node-set ``.txt`` and ``_RB.txt`` — whitespace separated node ids of one ``.node`` file.
+* ``.fiber`` — count, one strand of node ids per line, ``end``, summed length [m].
+
+Every reader raises :class:`~preprocessing.core.errors.LSSInputError` naming the file, the line (or the
+element id) and what was expected. Element orientation is checked with the exact Jacobian at the
+corners and at the Gauss points: the disc files are right-handed in file order (spec §2.2), so a
+non-positive Jacobian is a data error, never silently flipped.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from preprocessing.core.errors import LSSInputError, parse_floats, parse_ints, read_lines
+
+ELEM_COLUMNS = 14
+CELL_TYPES = {8: "hex8", 6: "wedge6"}
+CELL_NODES = {"hex8": 8, "wedge6": 6}
+
+
+# ----------------------------------------------------------------------------------------------
+# contract type
+# ----------------------------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class FEPart:
+    """One FE mesh read from a ``.node``/``.elem`` pair (positions in m, indices 0-based)."""
+
+    name: str
+    node_ids: np.ndarray     # (n,) int64 file ids
+    coords: np.ndarray       # (n, 3) float64 [m]
+    elem_ids: np.ndarray     # (ne,) int64 file ids
+    conn: np.ndarray         # (ne, k) int64 indices into coords
+    cell_type: str           # "hex8" | "wedge6"
+    source: str              # the .elem path (the .node path is the same stem)
+
+    @property
+    def volumes_m3(self) -> np.ndarray:
+        """Exact element volumes [m^3] (2x2x2 Gauss for hex8, 3x2 for wedge6)."""
+        return element_volumes(self.coords, self.conn, self.cell_type)
+
+    @property
+    def volume_m3(self) -> float:
+        return float(self.volumes_m3.sum())
+
+    def index_of(self, ids: np.ndarray) -> np.ndarray:
+        """0-based indices of file node ids (all must exist)."""
+        return _lookup(self.node_ids, np.asarray(ids, dtype=np.int64))
+
+
+@dataclass(frozen=True, eq=False)
+class NodeTable:
+    ids: np.ndarray          # (n,) int64, file order
+    coords: np.ndarray       # (n, 3) [m]
+    lines: np.ndarray        # (n,) 1-based line numbers
+    source: str
+
+
+@dataclass(frozen=True, eq=False)
+class ElemTable:
+    elem_ids: np.ndarray     # (ne,) int64
+    node_ids: np.ndarray     # (ne, k) int64 file node ids (after dropping padding/repeats)
+    cell_type: str
+    lines: np.ndarray        # (ne,) line numbers
+    source: str
+
+
+@dataclass(frozen=True, eq=False)
+class FibreFile:
+    strand_ids: np.ndarray   # (c, p) int64 file node ids
+    total_length_m: float    # last line of the file
+    source: str
+
+
+# ----------------------------------------------------------------------------------------------
+# readers
+# ----------------------------------------------------------------------------------------------
+def read_node_file(path: str | Path) -> NodeTable:
+    """Read an ANSYS ``.node`` list. Errors: short lines, non-numeric values, ids ≤ 0, duplicate ids."""
+    path = Path(path)
+    ids, xyz, nums = [], [], []
+    seen: dict[int, int] = {}
+    for line in read_lines(path):
+        toks = line.text.split()
+        if not toks:
+            continue
+        if len(toks) < 4:
+            raise line.error(f"{len(toks)} columns", expected="'id x y z' (4 columns)")
+        (i,) = parse_ints(line, toks[:1], "an integer node id")
+        x = parse_floats(line, toks[1:4], "coordinates x y z in m")
+        if i <= 0:
+            raise line.error(f"node id {i}", expected="a positive node id")
+        if i in seen:
+            raise line.error(f"duplicate node id {i} (first on line {seen[i]})", expected="unique node ids")
+        seen[i] = line.number
+        ids.append(i)
+        xyz.append(x)
+        nums.append(line.number)
+    if not ids:
+        raise LSSInputError(path, "no nodes", expected="at least one 'id x y z' line")
+    coords = np.asarray(xyz, dtype=float)
+    if not np.all(np.isfinite(coords)):
+        k = int(np.flatnonzero(~np.isfinite(coords).all(axis=1))[0])
+        raise LSSInputError(path, "non-finite coordinate", line=nums[k], expected="finite x y z")
+    return NodeTable(np.asarray(ids, dtype=np.int64), coords, np.asarray(nums), str(path))
+
+
+def read_elem_file(path: str | Path) -> ElemTable:
+    """Read an ANSYS ``.elem`` list of hex8 or wedge6 elements (one cell type per file)."""
+    path = Path(path)
+    eids, conn, nums = [], [], []
+    cell_type = None
+    seen: dict[int, int] = {}
+    for line in read_lines(path):
+        toks = line.text.split()
+        if not toks:
+            continue
+        vals = parse_ints(line, toks, "integer columns")
+        if len(vals) < ELEM_COLUMNS:
+            raise line.error(f"{len(vals)} columns",
+                             expected=f"{ELEM_COLUMNS} integer columns 'I J K L M N O P MAT TYPE REAL SECNUM ESYS "
+                                      "ELEM_ID' (continuation lines of >8-node elements are not supported)")
+        if len(vals) > ELEM_COLUMNS:
+            raise line.error(f"{len(vals)} columns", expected=f"{ELEM_COLUMNS} integer columns")
+        eid = vals[13]
+        if eid <= 0:
+            raise line.error(f"element id {eid}", expected="a positive element id")
+        if eid in seen:
+            raise line.error(f"duplicate element id {eid} (first on line {seen[eid]})", expected="unique element ids")
+        seen[eid] = line.number
+        nodes = []
+        for n in vals[:8]:
+            if n > 0 and n not in nodes:
+                nodes.append(n)
+        ct = CELL_TYPES.get(len(nodes))
+        if ct is None:
+            raise LSSInputError(path, f"{len(nodes)} distinct node ids {nodes}", line=line.number,
+                                location=f"element {eid}", expected="8 (hex8) or 6 (wedge6, padded with '0 0')")
+        if cell_type is None:
+            cell_type = ct
+        elif ct != cell_type:
+            raise LSSInputError(path, f"{ct} element in a {cell_type} file", line=line.number,
+                                location=f"element {eid}", expected=f"only {cell_type} elements")
+        eids.append(eid)
+        conn.append(nodes)
+        nums.append(line.number)
+    if not eids:
+        raise LSSInputError(path, "no elements", expected="at least one element line")
+    return ElemTable(np.asarray(eids, dtype=np.int64), np.asarray(conn, dtype=np.int64), cell_type,
+                     np.asarray(nums), str(path))
+
+
+def read_id_list(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """Whitespace-separated positive integer ids of a node-set file; returns (ids, line numbers)."""
+    path = Path(path)
+    ids, nums = [], []
+    seen: dict[int, int] = {}
+    for line in read_lines(path):
+        for v in parse_ints(line, line.text.split(), "integer node ids"):
+            if v <= 0:
+                raise line.error(f"node id {v}", expected="a positive node id")
+            if v in seen:
+                raise line.error(f"duplicate node id {v} (first on line {seen[v]})", expected="unique node ids")
+            seen[v] = line.number
+            ids.append(v)
+            nums.append(line.number)
+    if not ids:
+        raise LSSInputError(path, "empty node set", expected="at least one node id")
+    return np.asarray(ids, dtype=np.int64), np.asarray(nums)
+
+
+def read_node_set(path: str | Path, nodes: NodeTable | FEPart | None = None) -> np.ndarray:
+    """Node ids of a node-set ``.txt`` (or ``_RB.txt``) file, checked against ``nodes`` if given."""
+    ids, nums = read_id_list(path)
+    if nodes is not None:
+        _check_ids(Path(path), ids, nums, nodes)
+    return ids
+
+
+def read_fibre_file(path: str | Path, nodes: NodeTable | FEPart | None = None,
+                    points_per_fibre: int | None = 7) -> FibreFile:
+    """Read a ``.fiber`` file (count, strands, ``end``, summed length [m]); ids checked against ``nodes``."""
+    path = Path(path)
+    lines = [ln for ln in read_lines(path) if ln.text.strip()]
+    if not lines:
+        raise LSSInputError(path, "empty file", expected="a fibre count on line 1")
+    head = lines[0]
+    toks = head.text.split()
+    if len(toks) != 1:
+        raise head.error(f"{len(toks)} values on the count line", expected="one integer (number of fibres)")
+    (count,) = parse_ints(head, toks, "the number of fibres")
+    if count <= 0:
+        raise head.error(f"fibre count {count}", expected="a positive number of fibres")
+    body = lines[1:]
+    end_at = next((k for k, ln in enumerate(body) if ln.text.strip().lower() == "end"), None)
+    if end_at is None:
+        raise LSSInputError(path, "no 'end' line", expected=f"{count} fibre lines followed by 'end' and the summed length")
+    if end_at != count:
+        where = body[end_at].number
+        raise LSSInputError(path, f"{end_at} fibre lines before 'end' but the header (line {head.number}) says {count}",
+                            line=where, expected=f"{count} fibre lines")
+    strands = []
+    for ln in body[:count]:
+        ids = parse_ints(ln, ln.text.replace(",", " ").split(), "integer node ids")
+        if points_per_fibre is not None and len(ids) != points_per_fibre:
+            raise ln.error(f"fibre with {len(ids)} points", expected=f"{points_per_fibre} node ids (one per axial layer)")
+        if strands and len(ids) != len(strands[0]):
+            raise ln.error(f"fibre with {len(ids)} points", expected=f"{len(strands[0])} like the first fibre")
+        strands.append(ids)
+    rest = body[count + 1:]
+    if len(rest) != 1:
+        where = rest[1].number if len(rest) > 1 else body[end_at].number
+        raise LSSInputError(path, f"{len(rest)} lines after 'end'", line=where,
+                            expected="exactly one line with the summed fibre length [m]")
+    ltoks = rest[0].text.split()
+    if len(ltoks) != 1:
+        raise rest[0].error(f"{len(ltoks)} values", expected="one number (summed fibre length in m)")
+    (total,) = parse_floats(rest[0], ltoks, "the summed fibre length in m")
+    if not total > 0:
+        raise rest[0].error(f"summed length {total}", expected="a positive length in m")
+    arr = np.asarray(strands, dtype=np.int64)
+    if nodes is not None:
+        line_of = np.repeat([ln.number for ln in body[:count]], arr.shape[1])
+        _check_ids(path, arr.ravel(), line_of, nodes)
+    return FibreFile(arr, float(total), str(path))
+
+
+def read_fe_part(node_path: str | Path, elem_path: str | Path, name: str | None = None) -> FEPart:
+    """Read a ``.node``/``.elem`` pair into an :class:`FEPart` and check every element's orientation.
+
+    Raises for dangling node ids (naming the element) and for any element with a non-positive
+    Jacobian at a corner or Gauss point (naming the element id); nothing is flipped.
+    """
+    nodes = read_node_file(node_path)
+    elems = read_elem_file(elem_path)
+    flat = elems.node_ids.ravel()
+    idx = _lookup(nodes.ids, flat, missing=-1)
+    if np.any(idx < 0):
+        k = int(np.flatnonzero(idx < 0)[0])
+        e = k // elems.node_ids.shape[1]
+        raise LSSInputError(elems.source, f"node id {int(flat[k])} not in {Path(nodes.source).name}",
+                            line=int(elems.lines[e]), location=f"element {int(elems.elem_ids[e])}",
+                            expected=f"node ids defined in {nodes.source}")
+    conn = idx.reshape(elems.node_ids.shape)
+    check_orientation(nodes.coords, conn, elems.cell_type, elems.elem_ids, elems.source, elems.lines)
+    return FEPart(name=name or Path(elem_path).stem, node_ids=nodes.ids, coords=nodes.coords,
+                  elem_ids=elems.elem_ids, conn=conn, cell_type=elems.cell_type, source=elems.source)
+
+
+# ----------------------------------------------------------------------------------------------
+# geometry of hex8 / wedge6
+# ----------------------------------------------------------------------------------------------
+_HEX_XI = np.array([[-1, -1, -1], [1, -1, -1], [1, 1, -1], [-1, 1, -1],
+                    [-1, -1, 1], [1, -1, 1], [1, 1, 1], [-1, 1, 1]], dtype=float)
+
+
+def _hex_dN(pts: np.ndarray) -> np.ndarray:
+    """dN_a/dxi_k at natural points (g,3) -> (g, 8, 3) for the trilinear hex."""
+    s = _HEX_XI[None, :, :]                     # (1,8,3)
+    p = pts[:, None, :]                         # (g,1,3)
+    f = 1.0 + s * p                             # (g,8,3)
+    d = np.empty((len(pts), 8, 3))
+    d[..., 0] = s[..., 0] * f[..., 1] * f[..., 2] / 8.0
+    d[..., 1] = s[..., 1] * f[..., 0] * f[..., 2] / 8.0
+    d[..., 2] = s[..., 2] * f[..., 0] * f[..., 1] / 8.0
+    return d
+
+
+_G = 1.0 / np.sqrt(3.0)
+_HEX_GAUSS = _HEX_XI * _G
+_HEX_DN_GAUSS = _hex_dN(_HEX_GAUSS)             # weights all 1
+_HEX_DN_CORNER = _hex_dN(_HEX_XI)
+
+# wedge6: triangle (r, s) x zeta in [-1, 1]; nodes 0-2 bottom (zeta=-1), 3-5 top
+_W_TRI = np.array([[1 / 6, 1 / 6], [2 / 3, 1 / 6], [1 / 6, 2 / 3]])   # degree-2 rule, weights 1/6
+_W_TRI_CORNER = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+
+
+def _wedge_dN(rs: np.ndarray, zeta: np.ndarray) -> np.ndarray:
+    """dN/d(r,s,zeta) at points (g,) -> (g, 6, 3)."""
+    r, s = rs[:, 0], rs[:, 1]
+    L = np.stack([1 - r - s, r, s], axis=1)                     # (g,3)
+    dL = np.array([[-1.0, -1.0], [1.0, 0.0], [0.0, 1.0]])       # (3,2)
+    lo, hi = (1 - zeta) / 2, (1 + zeta) / 2
+    d = np.empty((len(r), 6, 3))
+    for a in range(3):
+        d[:, a, 0] = dL[a, 0] * lo
+        d[:, a, 1] = dL[a, 1] * lo
+        d[:, a, 2] = -L[:, a] / 2
+        d[:, a + 3, 0] = dL[a, 0] * hi
+        d[:, a + 3, 1] = dL[a, 1] * hi
+        d[:, a + 3, 2] = L[:, a] / 2
+    return d
+
+
+_WZ = np.array([-_G, _G])
+_W_GAUSS_RS = np.repeat(_W_TRI, 2, axis=0)
+_W_GAUSS_Z = np.tile(_WZ, 3)
+_WEDGE_DN_GAUSS = _wedge_dN(_W_GAUSS_RS, _W_GAUSS_Z)           # weights 1/6 * 1
+_WEDGE_DN_CORNER = _wedge_dN(np.vstack([_W_TRI_CORNER, _W_TRI_CORNER]), np.repeat([-1.0, 1.0], 3))
+
+
+def _jac_det(coords: np.ndarray, conn: np.ndarray, dN: np.ndarray) -> np.ndarray:
+    X = coords[conn]                                            # (ne, k, 3)
+    J = np.einsum("gak,eai->egik", dN, X)                       # (ne, g, 3, 3)  dx_i/dxi_k
+    return np.linalg.det(J)
+
+
+def jacobian_dets(coords: np.ndarray, conn: np.ndarray, cell_type: str, where: str = "gauss") -> np.ndarray:
+    """Jacobian determinants (ne, g) at the Gauss points or the corners (``where='corner'``)."""
+    if cell_type == "hex8":
+        dN = _HEX_DN_GAUSS if where == "gauss" else _HEX_DN_CORNER
+    elif cell_type == "wedge6":
+        dN = _WEDGE_DN_GAUSS if where == "gauss" else _WEDGE_DN_CORNER
+    else:
+        raise ValueError(f"unknown cell type {cell_type!r}")
+    return _jac_det(coords, conn, dN)
+
+
+def element_volumes(coords: np.ndarray, conn: np.ndarray, cell_type: str) -> np.ndarray:
+    """Exact volumes [m^3]: trilinear hex by 2x2x2 Gauss, linear wedge by 3-point triangle x 2-point Gauss."""
+    det = jacobian_dets(coords, conn, cell_type, "gauss")
+    w = 1.0 if cell_type == "hex8" else 1.0 / 6.0
+    return det.sum(axis=1) * w
+
+
+def check_orientation(coords: np.ndarray, conn: np.ndarray, cell_type: str, elem_ids: np.ndarray,
+                      source: str, lines: np.ndarray | None = None) -> None:
+    """Raise LSSInputError for the first element with a non-positive Jacobian (corner or Gauss point)."""
+    bad = (jacobian_dets(coords, conn, cell_type, "corner") <= 0).any(axis=1)
+    bad |= (jacobian_dets(coords, conn, cell_type, "gauss") <= 0).any(axis=1)
+    if np.any(bad):
+        k = int(np.flatnonzero(bad)[0])
+        vol = float(element_volumes(coords, conn[k:k + 1], cell_type)[0])
+        raise LSSInputError(source, f"{cell_type} element is inverted or degenerate in file order "
+                                    f"(volume {vol * 1e9:.4g} mm^3; {int(bad.sum())} such element(s))",
+                            line=None if lines is None else int(lines[k]), location=f"element {int(elem_ids[k])}",
+                            expected="a positive Jacobian at every corner and Gauss point (right-handed node order)")
+
+
+# ----------------------------------------------------------------------------------------------
+# helpers
+# ----------------------------------------------------------------------------------------------
+def _lookup(sorted_or_not_ids: np.ndarray, query: np.ndarray, missing: int | None = None) -> np.ndarray:
+    """Indices of ``query`` ids in ``ids`` (any order). Missing ids give ``missing`` or raise KeyError."""
+    ids = np.asarray(sorted_or_not_ids)
+    order = np.argsort(ids, kind="stable")
+    pos = np.searchsorted(ids[order], query)
+    pos = np.clip(pos, 0, len(ids) - 1)
+    found = ids[order][pos] == query
+    out = order[pos].astype(np.int64)
+    if not np.all(found):
+        if missing is None:
+            raise KeyError(int(query[~found][0]))
+        out[~found] = missing
+    return out
+
+
+def _check_ids(path: Path, ids: np.ndarray, line_of: np.ndarray, nodes: NodeTable | FEPart) -> None:
+    if isinstance(nodes, FEPart):
+        known, node_file = nodes.node_ids, Path(nodes.source).with_suffix(".node")
+    else:
+        known, node_file = nodes.ids, Path(nodes.source)
+    idx = _lookup(known, ids, missing=-1)
+    if np.any(idx < 0):
+        k = int(np.flatnonzero(idx < 0)[0])
+        raise LSSInputError(path, f"node id {int(ids[k])} not in {node_file.name}", line=int(line_of[k]),
+                            expected=f"node ids defined in {node_file}")

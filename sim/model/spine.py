@@ -1,0 +1,320 @@
+"""Frozen assembled passive spine model (spec §4): vertebrae, discs, facets, ligaments, follower load.
+
+The model is a set of **blocks**. A block owns an array of points; each point is either *free*
+(an FE node with its own 3 unknowns) or *attached* to a vertebra (body index + body-frame
+coordinates; fixed vertebrae S1, and L5 if not dynamic, are attached too but carry no unknowns).
+Each block couples its free points to the few vertebrae it touches, which is what the solver's
+static condensation exploits:
+
+* ``disc Lxy``   — hex8 disc (NP Yeoh + AN Mooney–Rivlin, sim.fe), 2040/5 collagen-fibre strands
+  (LUT law), ALL/PLL multi-point strands (UW law; end markers on the vertebrae, 5 interior AN nodes).
+  Top face nodes → upper vertebra, bottom face nodes → lower vertebra (spec §4.1).
+* ``facet Lxy s`` — wedge6 Neo-Hookean cartilage layer, back layer attached to the upper vertebra,
+  free front layer in penalty contact with the articular-process SDF of the lower vertebra (§4.3).
+* ``ligaments Lxy`` — the 44 two-point UW springs of one level (no free points).
+* ``follower`` — the two follower-load paths through 6 body-fixed particles each (§5.2).
+"""
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sim import fe
+from sim.forces.contact import SDFGrid, build_sdf, extruded_facet, legacy_facet
+from sim.bodies.multibody import VERTEBRAE, Multibody, add_point_frame, build_multibody, mass_properties
+from sim.forces.springs import RADIAL_FRACTIONS, ConstantTension, StrandSet, TableLaw, UWLaw, fibre_areas, lengths
+
+log = logging.getLogger(__name__)
+
+LEVELS = ("L12", "L23", "L34", "L45", "L51")
+LEVEL_BODIES = {"L12": ("L1", "L2"), "L23": ("L2", "L3"), "L34": ("L3", "L4"), "L45": ("L4", "L5"),
+                "L51": ("L5", "S1")}
+REGIONS = ("main", "dorsal", "lateral")
+
+#: Follower-load particles (x, ±y, z) [mm], spec §5.2 [B:1016-1027]
+FOLLOWER_POINTS_MM = {"L1": (-7.00, 23.80, 183.70), "L2": (6.70, 23.70, 146.30), "L3": (11.40, 24.20, 105.20),
+                      "L4": (15.00, 25.20, 64.10), "L5": (10.80, 26.60, 23.60), "S1": (-6.70, 27.90, -4.00)}
+
+#: Load / segment frame axes X and Z per vertebra, spec §5.2 table [calc from B:1315-1324]
+FRAME_AXES = {"L1": ((0.963, 0.005, 0.269), (-0.269, -0.002, 0.963)),
+              "L2": ((0.984, 0.001, 0.181), (-0.181, 0.000, 0.984)),
+              "L3": ((0.997, 0.0, 0.079), (-0.079, 0.0, 0.997)),
+              "L4": ((0.998, 0.0, -0.068), (0.068, 0.0, 0.998)),
+              "L5": ((0.936, 0.0, -0.353), (0.353, 0.0, 0.936))}
+
+NP_DENSITY, AN_DENSITY, FACET_DENSITY = 1000.0, 1200.0, 1e-8      # kg/m³ spec §1.3
+FIBRE_NODE_DAMPING = 10.0                                        # N s/m spec §3.4
+RB_DAMPING = {"L1": (0.4, 0.2), "L2": (0.2, 0.1), "L3": (0.2, 0.1), "L4": (0.2, 0.1), "L5": (0.2, 0.1)}  # §4.4
+
+
+@dataclass(frozen=True)
+class SpineOptions:
+    levels: tuple[str, ...] = LEVELS
+    dynamic: tuple[str, ...] = ("L1", "L2", "L3", "L4", "L5")
+    facet_variant: str = "v2_extruded"            # or "v1_legacy"
+    contact_stiffness_Pa_per_m: float = 1.0e11    # penalty per contact area [N/m³]
+    sdf_spacing_m: float = 0.25e-3
+    sdf_margin_m: float = 5.0e-3
+    sdf_cache_dir: str | None = None
+    fibres: bool = True
+    ligaments: bool = True
+    facets: bool = True
+    follower: bool = True
+    gravity: bool = True
+    volumetric: str = "mean_dilatation"
+
+
+@dataclass(frozen=True)
+class ContactSpec:
+    nodes: np.ndarray       # point indices of the contact nodes in the block
+    body: int               # body index of the PD (lower) vertebra
+    grid: SDFGrid
+    k_node: np.ndarray      # (n,) penalty [N/m]
+
+
+@dataclass(frozen=True, eq=False)
+class Block:
+    name: str
+    kind: str                        # disc | facet | ligaments | follower
+    level: str | None
+    X0: np.ndarray                   # (np,3) reference world coordinates
+    body: np.ndarray                 # (np,) -1 free, else vertebra index 0..5
+    local: np.ndarray                # (np,3) body-frame coordinates of attached points
+    free: np.ndarray                 # (nf,) free point indices
+    n_fe: int                        # points [0, n_fe) are the solid's nodes
+    solid: object | None             # sim.fe.SolidModel
+    strands: tuple                   # StrandSet (law, index into points)
+    contact: ContactSpec | None
+    mass: np.ndarray                 # (np,) lumped nodal mass [kg]
+    point_damping: np.ndarray        # (np,) extra point damping [N s/m]
+    stiffness_damping: float         # Rayleigh β [s]
+    bodies: tuple[int, ...]          # dynamic vertebrae touched (body indices), block rigid order
+    att_dyn: np.ndarray              # attached point indices on dynamic vertebrae
+    att_slot: np.ndarray             # their block rigid slot (index into bodies)
+    info: dict = field(default_factory=dict)
+
+    @property
+    def n_free(self) -> int:
+        return int(self.free.size)
+
+    @property
+    def n_rigid(self) -> int:
+        return 6 * len(self.bodies)
+
+
+@dataclass(frozen=True, eq=False)
+class SpineModel:
+    mb: Multibody
+    blocks: tuple[Block, ...]
+    options: SpineOptions
+    frames: dict                     # vertebra -> (origin (3,), R0 (3,3)) load/segment frame at reference
+    disc_area: dict                  # level -> disc mid-plane cross-section area [m²]
+    disc_normal: dict                # level -> unit mid-plane normal (pointing up)
+    disc_centre: dict                # level -> mid-plane centre [m]
+
+    @property
+    def n_rigid(self) -> int:
+        return 6 * self.mb.n_bodies
+
+    @property
+    def n_free_dofs(self) -> int:
+        return int(sum(3 * b.n_free for b in self.blocks))
+
+    def block(self, name: str) -> Block:
+        for b in self.blocks:
+            if b.name == name:
+                return b
+        raise KeyError(name)
+
+    def body_slot(self, name: str) -> int:
+        return int(self.mb.dof_of_body[VERTEBRAE.index(name)])
+
+
+# ------------------------------------------------------------------------------- helpers
+def _lumped(n, conn, vol, rho):
+    m = np.zeros(n)
+    k = conn.shape[1]
+    np.add.at(m, conn.reshape(-1), np.repeat(vol * rho / k, k))
+    return m
+
+
+def _finish_block(mb: Multibody, name, kind, level, X0, body, free, n_fe, solid, strands, contact, mass,
+                  damping, beta, info):
+    body = np.asarray(body, np.int64)
+    local = np.zeros_like(X0)
+    att = np.flatnonzero(body >= 0)
+    local[att] = mb.local(body[att], X0[att])
+    dyn = [b for b in range(6) if mb.dof_of_body[b] >= 0 and (np.any(body == b) or (contact is not None and contact.body == b))]
+    att_dyn = att[mb.dof_of_body[body[att]] >= 0]
+    slot = np.array([dyn.index(b) for b in body[att_dyn]], np.int64)
+    return Block(name, kind, level, X0, body, local, np.asarray(free, np.int64), n_fe, solid, tuple(strands), contact,
+                 mass, damping, beta, tuple(dyn), att_dyn, slot, info)
+
+
+_HEX_FACES = np.array([[0, 1, 2, 3], [4, 5, 6, 7], [0, 1, 5, 4], [1, 2, 6, 5], [2, 3, 7, 6], [3, 0, 4, 7]])
+
+
+def _face_area(disc, nodes, n):
+    """Area [m²] of the hex faces whose 4 nodes all lie in ``nodes``, projected on the unit normal n."""
+    mask = np.zeros(len(disc.coords), bool)
+    mask[nodes] = True
+    F = np.asarray(disc.conn)[:, _HEX_FACES].reshape(-1, 4)
+    F = F[mask[F].all(axis=1)]
+    X = disc.coords
+    a = 0.5 * np.cross(X[F[:, 2]] - X[F[:, 0]], X[F[:, 3]] - X[F[:, 1]])
+    return float(np.abs(a @ n).sum())
+
+
+def _disc_plane(disc):
+    """Mid-plane (centre, upward normal) and cross-section area = mean of the bonded top and bottom
+    face areas projected on the mid-plane (the endplate area used for IDP / (F/A))."""
+    top = disc.coords[disc.top_nodes]
+    bot = disc.coords[disc.bottom_nodes]
+
+    def plane(P):
+        c = P.mean(0)
+        n = np.linalg.svd(P - c)[2][2]
+        return c, n if n[2] > 0 else -n
+    ct, nt = plane(top)
+    cb, nb = plane(bot)
+    n = nt + nb
+    n /= np.linalg.norm(n)
+    c = 0.5 * (ct + cb)
+    area = 0.5 * (_face_area(disc, disc.top_nodes, n) + _face_area(disc, disc.bottom_nodes, n))
+    return c, n, area
+
+
+# ------------------------------------------------------------------------------------ build
+def build_spine_model(data, options: SpineOptions = SpineOptions()) -> SpineModel:
+    """Assemble the frozen model from the importer output (preprocessing.passive.passive_model)."""
+    levels = tuple(options.levels)
+    for lv in levels:
+        if lv not in LEVELS:
+            raise ValueError(f"unknown level {lv!r}, expected one of {LEVELS}")
+    props = {v: mass_properties(data.vertebrae[v].whole, data.vertebrae[v].body) for v in VERTEBRAE}
+    mb = build_multibody(props, options.dynamic)
+    blocks = []
+    disc_area, disc_normal, disc_centre = {}, {}, {}
+    discs = {d.level: d for d in data.discs}
+    mp = {}
+    for lig in data.ligaments_mp:
+        mp.setdefault(lig.level, []).append(lig)
+    tables = tuple((np.asarray(data.fibre_tables[r].strain, float), np.asarray(data.fibre_tables[r].stress_pa, float))
+                   for r in REGIONS)
+    for lv in levels:
+        d = discs[lv]
+        up, lo = VERTEBRAE.index(d.upper), VERTEBRAE.index(d.lower)
+        N = len(d.coords)
+        mats = (fe.NP, fe.AN)
+        solid = fe.prepare(d.coords, d.conn, "hex8", np.asarray(d.region, np.int64), mats,
+                           element_ids=d.elem_ids, source=f"disc {lv}", volumetric=options.volumetric)
+        body = -np.ones(N, np.int64)
+        body[d.top_nodes] = up
+        body[d.bottom_nodes] = lo
+        X = [np.asarray(d.coords, float)]
+        strands = []
+        damping = np.zeros(N)
+        if options.fibres:
+            fr = np.array([RADIAL_FRACTIONS[f.name] for f in d.fibres])
+            Ls = np.array([f.total_length_file_m for f in d.fibres])
+            r_ref, areas = fibre_areas(d.volume_an_m3, fr, Ls)
+            idx = np.vstack([f.node_index for f in d.fibres]).astype(np.int64)
+            area = np.concatenate([np.full(len(f.node_index), a) for f, a in zip(d.fibres, areas)])
+            region = np.concatenate([[REGIONS.index(r) for r in f.region] for f in d.fibres]).astype(np.int64)
+            l0 = lengths(d.coords, idx)
+            strands.append(StrandSet("CF", idx, TableLaw(l0, area, region, tables)))
+            damping[np.unique(idx)] = FIBRE_NODE_DAMPING
+        npts = N
+        if options.ligaments:
+            for lig in mp.get(lv, []):
+                ns, m, _ = lig.points.shape
+                mk = np.arange(npts, npts + 2 * ns)
+                X.append(lig.points[:, 0, :])
+                X.append(lig.points[:, -1, :])
+                body = np.concatenate([body, np.full(ns, up), np.full(ns, lo)])
+                idx = np.column_stack([mk[:ns], lig.interior_node_index, mk[ns:]]).astype(np.int64)
+                npts += 2 * ns
+                Xall = np.vstack(X)
+                L_geo = lengths(Xall, idx)
+                strands.append(StrandSet(lig.name, idx, UWLaw.from_geometry(L_geo, lig.eps_r, lig.eps_t, lig.k_N)))
+        X0 = np.vstack(X)
+        vol = np.asarray(solid.V0)
+        rho = np.where(np.asarray(d.region) == 0, NP_DENSITY, AN_DENSITY)
+        mass = np.zeros(npts)
+        mass[:N] = _lumped(N, d.conn, vol * rho, 1.0)
+        damp = np.zeros(npts)
+        damp[:N] = damping
+        c, n, area = _disc_plane(d)
+        disc_area[lv], disc_normal[lv], disc_centre[lv] = area, n, c
+        blocks.append(_finish_block(mb, f"disc {lv}", "disc", lv, X0, body, np.flatnonzero(body < 0), N, solid,
+                                    strands, None, mass, damp, 0.0,
+                                    {"np_nodes": np.asarray(d.np_nodes), "upper": d.upper, "lower": d.lower,
+                                     "top_nodes": np.asarray(d.top_nodes), "bottom_nodes": np.asarray(d.bottom_nodes)}))
+    if options.facets:
+        for fj in data.facets:
+            if fj.level not in levels:
+                continue
+            fm = extruded_facet(fj.surface, fj.level, fj.side) if options.facet_variant == "v2_extruded" \
+                else legacy_facet(fj)
+            up, lo = VERTEBRAE.index(fj.upper), VERTEBRAE.index(fj.lower)
+            solid = fe.prepare(fm.coords, fm.conn, "wedge6", np.zeros(len(fm.conn), np.int64), (fe.FACET,),
+                               source=f"facet {fj.level}{fj.side} ({fm.variant})")
+            body = -np.ones(len(fm.coords), np.int64)
+            body[fm.attached] = up
+            off = mb.origin_ref[lo]
+            Y = fm.coords[fm.free] - off
+            lo_box = Y.min(0) - options.sdf_margin_m
+            hi_box = Y.max(0) + options.sdf_margin_m
+            grid = build_sdf(fj.articular_process, lo_box, hi_box, options.sdf_spacing_m, off, options.sdf_cache_dir)
+            cs = ContactSpec(fm.free.copy(), lo, grid, options.contact_stiffness_Pa_per_m * fm.contact_area)
+            vol = np.asarray(solid.V0)
+            mass = _lumped(len(fm.coords), fm.conn, vol, FACET_DENSITY)
+            blocks.append(_finish_block(mb, f"facet {fj.level}{fj.side}", "facet", fj.level, fm.coords, body,
+                                        fm.free, len(fm.coords), solid, (), cs, mass, np.zeros(len(fm.coords)), 0.1,
+                                        {"upper": fj.upper, "lower": fj.lower, "side": fj.side, "variant": fm.variant}))
+    if options.ligaments:
+        for lv in levels:
+            ligs = [lg for lg in data.ligaments_2p if lg.level == lv]
+            if not ligs:
+                continue
+            P, body, strands = [], [], []
+            npts = 0
+            for lg in ligs:
+                ns = len(lg.p_upper)
+                P += [lg.p_upper, lg.p_lower]
+                body += [np.full(ns, VERTEBRAE.index(lg.upper)), np.full(ns, VERTEBRAE.index(lg.lower))]
+                idx = np.column_stack([np.arange(npts, npts + ns), np.arange(npts + ns, npts + 2 * ns)])
+                npts += 2 * ns
+                L_geo = np.linalg.norm(lg.p_upper - lg.p_lower, axis=1)
+                strands.append(StrandSet(lg.name, idx, UWLaw.from_geometry(L_geo, lg.eps_r, lg.eps_t, lg.k_N)))
+            X0 = np.vstack(P)
+            blocks.append(_finish_block(mb, f"ligaments {lv}", "ligaments", lv, X0, np.concatenate(body), [], 0, None,
+                                        strands, None, np.zeros(npts), np.zeros(npts), 0.0, {}))
+    if options.follower:
+        verts = [v for v in VERTEBRAE if any(v in LEVEL_BODIES[lv] for lv in levels)]
+        pts, body = [], []
+        for sgn in (+1.0, -1.0):                               # left, right
+            for v in verts:
+                x, y, z = FOLLOWER_POINTS_MM[v]
+                pts.append(np.array([x, sgn * y, z]) * 1e-3)
+                body.append(VERTEBRAE.index(v))
+        m = len(verts)
+        idx = np.array([np.arange(m), np.arange(m, 2 * m)], np.int64)
+        X0 = np.array(pts)
+        blocks.append(_finish_block(mb, "follower", "follower", None, X0, np.array(body), [], 0, None,
+                                    (StrandSet("FL", idx, ConstantTension(np.array([0.5, 0.5]))),), None,
+                                    np.zeros(2 * m), np.zeros(2 * m), 0.0, {"vertebrae": tuple(verts)}))
+        for v, p in zip(verts + verts, pts):
+            if mb.dof_of_body[VERTEBRAE.index(v)] >= 0:
+                add_point_frame(mb, f"FL_{v}_{'l' if p[1] > 0 else 'r'}", v, p)
+    frames = {}
+    for v, (ax, az) in FRAME_AXES.items():
+        Xa = np.asarray(ax, float); Xa /= np.linalg.norm(Xa)
+        Za = np.asarray(az, float); Za -= Xa * (Za @ Xa); Za /= np.linalg.norm(Za)
+        R0 = np.column_stack([Xa, np.cross(Za, Xa), Za])
+        frames[v] = (mb.origin_ref[VERTEBRAE.index(v)].copy(), R0)
+        if mb.dof_of_body[VERTEBRAE.index(v)] >= 0:
+            add_point_frame(mb, f"{v}_load_frame", v, frames[v][0])
+    return SpineModel(mb, tuple(blocks), options, frames, disc_area, disc_normal, disc_centre)

@@ -1,0 +1,90 @@
+"""The PDF report: built from stage outputs, states missing stages, written atomically."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from analysis.report import build_report, stage_status
+from analysis.figures.skeleton_views import FIGURE1_VIEWS, Surface, hex_boundary_faces, write_skeleton_views
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _pdf_pages(path: Path) -> int:
+    return path.read_bytes().count(b"/Type /Page") - path.read_bytes().count(b"/Type /Pages")
+
+
+def test_report_from_stage_outputs(tmp_path):
+    csv = tmp_path / "rom.csv"
+    pd.DataFrame({"case": ["flexion"], "flexion_deg": [3.2]}).to_csv(csv, index=False)
+    js = tmp_path / "bench.json"
+    js.write_text(json.dumps({"static_solve_s": 1.5}))
+    missing = tmp_path / "not_there.csv"
+    out = tmp_path / "r" / "report.pdf"
+    build_report(out, {"passive_validation": [csv, js], "abdominal": [missing]}, ROOT / "data" / "invivo_reference.csv",
+                 title="test report", config={"a": 1}, root=ROOT)
+    assert out.read_bytes().startswith(b"%PDF")
+    assert _pdf_pages(out) >= 5
+    assert not [p for p in out.parent.iterdir() if p.name.startswith(".")], "no temporary file left behind"
+
+
+def test_stage_status_names_unbuilt_and_synthetic_stages(tmp_path):
+    f = tmp_path / "x.csv"
+    f.write_text("a\n1\n")
+    st = stage_status({"abdominal": [f], "passive_validation": [tmp_path / "missing.csv"]})
+    row = st.set_index("rule")
+    assert row.loc["abdominal", "status"] == "done - SYNTHETIC input"
+    assert row.loc["passive_validation", "status"].startswith("incomplete")
+    assert (st["status"] == "not built yet").sum() == 5  # IAP, active model, two calibrations, load cases
+
+
+def test_report_failure_keeps_previous_pdf(tmp_path):
+    out = tmp_path / "report.pdf"
+    out.write_bytes(b"%PDF previous")
+    with pytest.raises(FileNotFoundError):
+        build_report(out, {}, tmp_path / "no_invivo.csv", title="t", root=ROOT)
+    assert out.read_bytes() == b"%PDF previous"
+
+
+def test_hex_boundary_faces_of_a_two_element_block():
+    # two unit hexes sharing one face: 10 boundary quads -> 20 triangles, none on the shared face
+    X = np.array([[i, j, k] for k in (0, 1) for j in (0, 1) for i in (0, 1, 2)], float)
+    idx = {tuple(p): n for n, p in enumerate(X.astype(int))}
+
+    def hexa(i0):
+        b = [idx[(i0, 0, 0)], idx[(i0 + 1, 0, 0)], idx[(i0 + 1, 1, 0)], idx[(i0, 1, 0)]]
+        t = [idx[(i0, 0, 1)], idx[(i0 + 1, 0, 1)], idx[(i0 + 1, 1, 1)], idx[(i0, 1, 1)]]
+        return b + t
+
+    tris = hex_boundary_faces(np.array([hexa(0), hexa(1)]))
+    assert tris.shape == (20, 3)
+    shared = {idx[(1, 0, 0)], idx[(1, 1, 0)], idx[(1, 0, 1)], idx[(1, 1, 1)]}
+    assert not any(set(t) <= shared for t in tris.tolist())
+    # outward normals: signed volume of the closed boundary equals the block volume (2)
+    v = X[tris]
+    vol = np.einsum("ij,ij->i", v[:, 0], np.cross(v[:, 1], v[:, 2])).sum() / 6.0
+    assert vol == pytest.approx(2.0)
+
+
+def test_skeleton_views_png(tmp_path):
+    V = np.array([[0, 0, 0], [0.01, 0, 0], [0, 0.01, 0], [0, 0, 0.01]], float)
+    F = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
+    s = [Surface(V, F, (0.8, 0.8, 0.7), "tet")]
+    out = write_skeleton_views(tmp_path / "v.png", s, s, dpi=40)
+    assert out.read_bytes()[:4] == b"\x89PNG"
+    assert len(FIGURE1_VIEWS) == 3
+
+
+def test_unsourced_parameters_are_listed(tmp_path):
+    from analysis.report import unsourced_parameters
+
+    (tmp_path / "a.csv").write_text("parameter,value,source\npcsa,5,not sourced: placeholder\nk,1,Smith 2001\n")
+    (tmp_path / "b.csv").write_text("x,y\n1,2\n")
+    df = unsourced_parameters(tmp_path)
+    assert df.to_dict("records") == [{"table": "a.csv", "item": "pcsa", "value used": "5",
+                                      "source": "not sourced: placeholder"}]
+    assert len(unsourced_parameters(ROOT / "data")) > 0  # the project's real gaps are shown

@@ -1,0 +1,262 @@
+"""Component checks of the passive spine on synthetic data: spring laws, strands, contact, multibody."""
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from sim.bodies import multibody as mbm
+from sim.forces.contact import SDFGrid, evaluate_contact
+from sim.forces.springs import ConstantTension, StrandSet, TableLaw, UWLaw, evaluate_strands, fibre_areas
+
+RNG = np.random.default_rng(20261213)
+
+
+def _fd_check_strands(s, X, scale=1.0, h=1e-7):
+    r = evaluate_strands(s, X, tangent=True, scale=scale)
+    # force = -dE/dX
+    g = np.zeros_like(X)
+    for i in range(X.shape[0]):
+        for a in range(3):
+            Xp, Xm = X.copy(), X.copy()
+            Xp[i, a] += h
+            Xm[i, a] -= h
+            g[i, a] = (evaluate_strands(s, Xp, False, scale).energy - evaluate_strands(s, Xm, False, scale).energy) / (2 * h)
+    err_f = np.abs(r.f + g).max() / max(np.abs(r.f).max(), 1e-12)
+    d = RNG.standard_normal(X.shape)
+    fp = evaluate_strands(s, X + h * d, False, scale).f
+    fm = evaluate_strands(s, X - h * d, False, scale).f
+    Kd_fd = -(fp - fm).ravel() / (2 * h)
+    Kd = r.K @ d.ravel()
+    err_k = np.abs(Kd - Kd_fd).max() / max(np.abs(Kd).max(), 1e-12)
+    return err_f, err_k, r
+
+
+def test_uw_law_regimes_and_continuity():
+    law = UWLaw.from_geometry(np.array([1.0, 1.0, 1.0, 1.0]), -0.03, 0.09, 30.0)
+    l0 = law.l0[0]
+    eps = np.array([-0.01, 0.05, 0.09, 0.2])
+    W, T, dT = law.evaluate(l0 * (1 + eps))
+    assert T[0] == 0 and dT[0] == 0
+    assert np.isclose(T[1], 30 * 0.05 ** 2 / (2 * 0.09))
+    assert np.isclose(T[3], 30 * (0.2 - 0.045))
+    # C1 continuity at eps_t
+    e = 0.09 + np.array([-1e-9, 1e-9, -1e-9, 1e-9])
+    _, Tc, dTc = law.evaluate(l0 * (1 + e))
+    assert abs(Tc[1] - Tc[0]) < 1e-6 and abs(dTc[1] - dTc[0]) * l0 < 1e-5
+    # pre-tension: l0 = L_geo (1 + eps_r) < L_geo -> initial strain +0.031 (spec §3.5)
+    assert np.isclose(law.strain(np.array([1.0]))[0], 0.03 / 0.97)
+
+
+@pytest.mark.parametrize("regime", ["toe", "linear"])
+def test_multipoint_uw_strands_fd(regime):
+    X = np.array([[0, 0, 0], [0.001, 0.0002, 0.003], [0.0015, -0.0003, 0.006], [0.001, 0.0, 0.01]], float)
+    L = np.linalg.norm(np.diff(X, axis=0), axis=1).sum()
+    eps_r = -0.02 if regime == "toe" else -0.2
+    s = StrandSet("lig", np.array([[0, 1, 2, 3]]), UWLaw.from_geometry(np.array([L]), eps_r, 0.05, 100.0))
+    Xs = X + 1e-4 * RNG.standard_normal(X.shape)
+    err_f, err_k, r = _fd_check_strands(s, Xs)
+    assert r.tension[0] > 0
+    assert err_f < 1e-6 and err_k < 1e-5
+
+
+def test_table_law_fibres_fd_and_tension_only():
+    xs = np.array([-10, 0, 0.004, 0.008, 0.013, 0.017, 10.0])
+    ys = np.array([0, 0, 0, 0.5e6, 2.25e6, 4.5e6, 60e6])
+    X = np.array([[0, 0, 0], [0.002, 0.001, 0.003], [0.004, 0.0, 0.006], [0.006, 0.001, 0.009]], float)
+    idx = np.array([[0, 1, 2, 3]])
+    l0 = np.linalg.norm(np.diff(X, axis=0), axis=1).sum()
+    law = TableLaw(np.array([l0]), np.array([0.2e-6]), np.array([0]), ((xs, ys),))
+    s = StrandSet("CF", idx, law)
+    stretched = X * 1.011
+    err_f, err_k, r = _fd_check_strands(s, stretched + 1e-5 * RNG.standard_normal(X.shape))
+    assert r.tension[0] > 0 and err_f < 1e-6 and err_k < 1e-5
+    assert evaluate_strands(s, X * 0.99, False).tension[0] == 0.0          # compression: slack
+
+
+def test_follower_path_force_fd():
+    X = np.array([[0, 0.02, 0.18], [0.007, 0.024, 0.146], [0.011, 0.024, 0.105]], float)
+    s = StrandSet("FL", np.array([[0, 1, 2]]), ConstantTension(np.array([0.5])))
+    err_f, err_k, r = _fd_check_strands(s, X, scale=500.0)
+    assert np.isclose(r.tension[0], 250.0)
+    assert np.allclose(r.f.sum(0), 0.0, atol=1e-9)          # internal path force: no net force
+    assert err_f < 1e-6 and err_k < 1e-5
+
+
+def test_fibre_area_recipe():
+    f = np.array([0.65, 0.738, 0.825, 0.913, 1.0])
+    L = np.array([1.57880, 1.69483, 1.79724, 1.91180, 2.03552])        # L4/5, spec §7.3
+    r_ref, A = fibre_areas(11269.8e-9, f, L)
+    assert np.isclose(r_ref * 1e6, 298.48, atol=0.05)                    # spec §3.4 table
+    assert np.allclose(A * 1e6, [0.11825, 0.15244, 0.19050, 0.23330, 0.27989], atol=2e-5)
+    assert np.isclose(np.sum(A * L), 0.16 * 11269.8e-9)
+
+
+def _sphere_sdf(radius=0.01, h=0.25e-3):
+    ax = np.arange(-0.015, 0.015 + h / 2, h)
+    P = np.stack(np.meshgrid(ax, ax, ax, indexing="ij"), -1)
+    return SDFGrid(np.array([ax[0]] * 3), h, np.linalg.norm(P, axis=-1) - radius)
+
+
+def test_sdf_spline_gradient_and_hessian():
+    g = _sphere_sdf()
+    y = RNG.uniform(-0.008, 0.008, (20, 3))
+    d, grad, H = g.evaluate(y)
+    h = 1e-8
+    for a in range(3):
+        e = np.zeros(3); e[a] = h
+        dp, gp, _ = g.evaluate(y + e)
+        dm, gm, _ = g.evaluate(y - e)
+        assert np.allclose((dp - dm) / (2 * h), grad[:, a], atol=1e-5)
+        assert np.allclose((gp - gm) / (2 * h), H[:, :, a], rtol=1e-3, atol=1e-1)
+    assert np.allclose(d, np.linalg.norm(y, axis=1) - 0.01, atol=1e-5)
+    # gradient continuous across a grid-cell boundary (no jump of the contact normal)
+    x0 = g.origin[0] + g.spacing * 40.5
+    pts = np.array([[x0 - 1e-9, 0.003, 0.004], [x0 + 1e-9, 0.003, 0.004]])
+    _, gg, _ = g.evaluate(pts)
+    assert np.abs(gg[0] - gg[1]).max() < 1e-5
+
+
+def test_sdf_linear_continuation_outside_the_box_is_c1_and_consistent():
+    """A contact node that slides out of the grid box keeps d and ∇d continuous (no force jump, which
+    stalled Newton in extension before); outside, ∇d and ∇²d are the derivatives of d."""
+    g = _sphere_sdf(radius=0.013)
+    top = g.origin + g.spacing * (np.array(g.values.shape) - 2.0)       # upper corner of the box
+    # crossing the +x face and the +x/+y edge
+    for base in (np.array([top[0], 0.004, -0.003]), np.array([top[0], top[1], 0.002])):
+        d, gr, _ = g.evaluate(np.vstack([base - 1e-9, base + 1e-9]))
+        assert abs(d[0] - d[1]) < 1e-8 and np.abs(gr[0] - gr[1]).max() < 1e-5
+    y = top + RNG.uniform(0.0005, 0.003, (10, 3)) * np.array([1.0, 0.0, 0.0]) + \
+        np.c_[np.zeros(10), RNG.uniform(-0.01, 0.005, (10, 2))]
+    d, grad, H = g.evaluate(y)
+    assert np.all(np.isfinite(d))
+    h = 1e-7
+    for a in range(3):
+        e = np.zeros(3); e[a] = h
+        dp = g.evaluate(y + e)[0]
+        dm = g.evaluate(y - e)[0]
+        assert np.allclose((dp - dm) / (2 * h), grad[:, a], atol=1e-6)
+    # the Hessian omits third derivatives of the spline: exact for a quadratic field
+    ax = np.arange(-0.015, 0.015 + 0.25e-3 / 2, 0.25e-3)
+    P = np.stack(np.meshgrid(ax, ax, ax, indexing="ij"), -1)
+    q = SDFGrid(np.array([ax[0]] * 3), 0.25e-3, 20.0 * (P[..., 0] ** 2 + 2 * P[..., 1] * P[..., 2]) + P[..., 2])
+    _, _, Hq = q.evaluate(y)
+    for a in range(3):
+        e = np.zeros(3); e[a] = h
+        gp, gm = q.evaluate(y + e)[1], q.evaluate(y - e)[1]
+        assert np.allclose((gp - gm) / (2 * h), Hq[:, :, a], rtol=1e-4, atol=1e-3)
+    # without continuation (grid construction) points outside are +inf
+    assert np.all(np.isinf(g.evaluate(y, extrapolate=False)[0]))
+
+
+def test_contact_tangent_fd_with_body_motion():
+    g = _sphere_sdf()
+    R = pin.exp3(np.array([0.1, -0.2, 0.3]))
+    o = np.array([0.001, -0.002, 0.003])
+    dirs = RNG.standard_normal((8, 3))
+    dirs /= np.linalg.norm(dirs, axis=1)[:, None]
+    X = o + (dirs * 0.0098) @ R.T                  # 0.2 mm penetration
+    k = np.full(8, 1e5)
+    ce = evaluate_contact(g, k, X, R, o)
+    assert np.all(ce.d < 0) and np.all(np.einsum("ij,ij->i", ce.f, X - o) > 0)   # pushes out
+    h = 1e-9
+    dx = RNG.standard_normal(X.shape) * 1e-3
+    db = RNG.standard_normal(6) * np.r_[1e-3, 1e-3, 1e-3, 0.1, 0.1, 0.1]
+
+    def ev(s):
+        Rs = pin.exp3(s * db[3:]) @ R
+        os_ = o + s * db[:3]
+        c = evaluate_contact(g, k, X + s * dx, Rs, os_)
+        return c.f, c.W
+    fp, Wp = ev(h)
+    fm, Wm = ev(-h)
+    Kf = -(fp - fm) / (2 * h)
+    KW = -(Wp - Wm) / (2 * h)
+    Kf_an = np.einsum("nij,nj->ni", ce.Kxx, dx) + np.einsum("nij,j->ni", ce.Kxb, db)
+    KW_an = np.einsum("nij,nj->i", ce.Kbx, dx) + ce.Kbb @ db
+    assert np.abs(Kf - Kf_an).max() < 1e-4 * np.abs(Kf_an).max()
+    assert np.abs(KW - KW_an).max() < 1e-4 * np.abs(KW_an).max()
+    # action = reaction: the body wrench balances the node forces about the body origin
+    assert np.allclose(ce.W[:3], -ce.f.sum(0))
+
+
+def _toy_props():
+    props = {}
+    for i, v in enumerate(mbm.VERTEBRAE):
+        z = 0.18 - 0.038 * i
+        props[v] = mbm.MassProperties(0.1 + 0.01 * i, np.array([-0.01, 0.0, z]),
+                                      np.diag([3e-5, 4.5e-5, 5e-5]) + 1e-6 * i, np.array([0.005, 0.0, z + 0.003]))
+    return props
+
+
+def test_jacobian_mapped_forces_equal_potential_gradient():
+    """τ = Jᵀ W from Pinocchio LWA Jacobians equals −∂E/∂v of a potential of body-fixed points."""
+    mb = mbm.build_multibody(_toy_props())
+    data = mb.model.createData()
+    q = pin.integrate(mb.model, mb.neutral(), 0.05 * RNG.standard_normal(mb.nv))
+    body = np.array([0, 1, 2, 3, 4, 0, 2])
+    p_ref = mb.origin_ref[body] + 0.01 * RNG.standard_normal((7, 3))
+    local = mb.local(body, p_ref)
+    c = RNG.standard_normal((7, 3))
+
+    def energy(qq):
+        kin = mbm.kinematics(mb, data, qq, jacobian=False)
+        P = mbm.points_world(kin, body, local)
+        return float(np.sum(c * P) + 50.0 * np.sum(P ** 2)) + mbm.gravity_energy(mb, kin)
+
+    kin = mbm.kinematics(mb, data, q)
+    P = mbm.points_world(kin, body, local)
+    f = -(c + 100.0 * P)
+    W = mbm.gravity_wrenches(mb, kin)
+    for i, b in enumerate(body):
+        s = mb.dof_of_body[b]
+        W[6 * s:6 * s + 3] += f[i]
+        W[6 * s + 3:6 * s + 6] += np.cross(P[i] - kin.o[b], f[i])
+    tau = kin.J.T @ W
+    h = 1e-7
+    tau_fd = np.array([-(energy(pin.integrate(mb.model, q, h * e)) - energy(pin.integrate(mb.model, q, -h * e))) / (2 * h)
+                       for e in np.eye(mb.nv)])
+    assert np.abs(tau - tau_fd).max() < 1e-6 * np.abs(tau).max()
+    # point Jacobian by rigid shift equals Pinocchio's frame Jacobian of an OP_FRAME at the point
+    fid = mbm.add_point_frame(mb, "probe", "L3", p_ref[2])
+    data2 = mb.model.createData()
+    pin.computeJointJacobians(mb.model, data2, q)
+    pin.updateFramePlacements(mb.model, data2)
+    Jf = pin.getFrameJacobian(mb.model, data2, fid, pin.LOCAL_WORLD_ALIGNED)
+    s = mb.dof_of_body[2]
+    Jb = kin.J[6 * s:6 * s + 6]
+    r = P[2] - kin.o[2]
+    Jp = Jb[:3] - mbm.skew(r) @ Jb[3:]
+    assert np.allclose(Jf[:3], Jp, atol=1e-12)
+    assert np.allclose(data2.oMf[fid].translation, P[2], atol=1e-12)
+
+
+def test_absolute_increment_moves_bodies_by_delta_and_mass_matrix_block_diagonal():
+    mb = mbm.build_multibody(_toy_props())
+    data = mb.model.createData()
+    q = pin.integrate(mb.model, mb.neutral(), 0.05 * RNG.standard_normal(mb.nv))
+    kin = mbm.kinematics(mb, data, q)
+    delta = RNG.standard_normal(mb.nv) * 1e-6
+    q1 = mbm.apply_increment(mb, kin, delta)
+    d = mbm.absolute_difference(kin, mbm.kinematics(mb, data, q1), mb)
+    assert np.abs(d - delta).max() < 1e-10
+    M = mbm.absolute_mass_matrix(mb, data, kin)
+    for i in range(5):
+        for j in range(5):
+            if i != j:
+                assert np.abs(M[6 * i:6 * i + 6, 6 * j:6 * j + 6]).max() < 1e-12
+    b = mb.dynamic.index("L1")
+    s = mb.dof_of_body[0]
+    assert np.isclose(M[6 * s, 6 * s], mb.props["L1"].mass)
+
+
+def test_cardan_yxz_recovers_angles_and_sign_convention():
+    from sim.model.outputs import cardan_yxz
+    a, b, c = 0.3, -0.2, 0.15
+    Ry = pin.exp3(np.array([0, a, 0]))
+    Rx = pin.exp3(np.array([b, 0, 0]))
+    Rz = pin.exp3(np.array([0, 0, c]))
+    assert np.allclose(cardan_yxz(Ry @ Rx @ Rz), (a, b, c))
+    # +y rotation (flexion moment +M_y) moves the anterior (+x) point down: positive flexion angle
+    R = pin.exp3(np.array([0, 0.1, 0]))
+    assert (R @ np.array([1.0, 0, 0]))[2] < 0 and cardan_yxz(R)[0] > 0

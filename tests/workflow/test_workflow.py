@@ -1,0 +1,47 @@
+"""The Snakemake workflow: every stage is wired into `all`, and a bad config stops it naming the key."""
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+SNAKEMAKE = Path(sys.executable).with_name("snakemake")
+
+EXPECTED_RULES = {
+    "reference_data", "inventory", "skeleton_views",
+    "passive_rom", "passive_idp_checks", "passive_benchmark",
+    "landmarks", "landmark_repeatability", "affine_registration", "surface_projection",
+    "muscle_completion", "musculotendon_parameters", "osim_export",
+    "synthetic_mocap", "abdominal_reference_curves", "abdominal_fit",
+    "report", "all",
+}
+
+
+def _snakemake(*args: str, cwd: Path = ROOT) -> subprocess.CompletedProcess:
+    if not SNAKEMAKE.exists():
+        pytest.skip(f"snakemake not installed next to {sys.executable}")
+    return subprocess.run([str(SNAKEMAKE), *args], cwd=cwd, capture_output=True, text=True, timeout=300)
+
+
+def test_dry_run_lists_every_stage():
+    res = _snakemake("-n", "--forceall", "--quiet", "rules", "all")
+    assert res.returncode == 0, res.stderr[-3000:]
+    listed = {ln.split()[0] for ln in res.stdout.splitlines() if ln.strip() and not ln.startswith(("-", "job"))}
+    missing = EXPECTED_RULES - listed
+    assert not missing, f"rules not in the DAG of `all`: {sorted(missing)}\n{res.stdout}"
+
+
+def test_bad_config_value_stops_the_workflow_naming_the_key(tmp_path):
+    res = _snakemake("-n", "--config", "report={'output': 'x.html'}")
+    assert res.returncode != 0
+    assert "report.output" in (res.stdout + res.stderr)
+
+
+def test_unknown_config_key_stops_the_workflow(tmp_path):
+    res = _snakemake("-n", "--config", "pasive={}")
+    assert res.returncode != 0
+    assert "unknown key 'pasive'" in (res.stdout + res.stderr)
