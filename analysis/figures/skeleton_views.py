@@ -18,6 +18,8 @@ import numpy as np  # noqa: E402
 from matplotlib.collections import PolyCollection  # noqa: E402
 
 from preprocessing.core.fileio import save_figure  # noqa: E402
+from preprocessing.muscles.reference_skeleton import ReferenceSkeleton, ref_to_tgt  # noqa: E402
+from preprocessing.registration.bones import load_oriented  # noqa: E402
 
 
 @dataclass(frozen=True)
@@ -102,14 +104,11 @@ def target_surfaces(passive) -> list[Surface]:
     return out
 
 
-def reference_surfaces(christophy_geometry: Path) -> list[Surface]:
-    """Christophy skeleton meshes placed in the REF world (spec §2.3) and expressed in target axes."""
-    from preprocessing.muscles.reference_skeleton import load_reference_bodies, ref_to_tgt
-    from preprocessing.registration.bones import load_oriented
-
-    sk = load_reference_bodies()
+def reference_surfaces(christophy_geometry: Path, skeleton: ReferenceSkeleton) -> list[Surface]:
+    """Christophy skeleton meshes placed in the REF world (segment translation of the ArtiSynth
+    ``LumbarSpine`` model, ``data/christophy_reference_bodies.csv``) and expressed in target axes."""
     out = []
-    for b in sk.bodies:
+    for b in skeleton.bodies:
         for mesh_name in b.meshes:
             path = Path(christophy_geometry) / mesh_name
             if not path.is_file():

@@ -1,8 +1,8 @@
-"""Pipeline entry points of the abdominal stage (called by the thin Snakemake wrappers).
+"""Stage functions of the abdominal-plate kinematics (rules of ``workflow/rules/abdominal.smk``).
 
-``run_synthetic``  -> synthetic C3D cohort + sidecar + manifest (truth, seed)
-``run_reference``  -> subject curves, DTW reference curves, polynomial fits
-``run_fit``        -> fitted p_i (5 optimisations, histories), recovery table, profiles, figures
+``run_synthetic_mocap``             -> synthetic C3D cohort + sidecar + manifest (truth, seed)
+``run_abdominal_reference_curves``  -> subject curves, DTW reference curves, polynomial fits
+``run_abdominal_fit``               -> fitted p_i (5 optimisations, histories), recovery table, profiles, figures
 """
 from __future__ import annotations
 
@@ -10,25 +10,19 @@ import csv
 import json
 import logging
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
 
+from analysis.figures import abdominal as plots
+from preprocessing.core.configuration import validated_section
 from preprocessing.core.errors import LSSInputError
 from preprocessing.core.fileio import atomic_path, write_json
-from preprocessing.mocap.chain import DEG, TABLE3, APChainGeometry, APCoefficients
-
-from preprocessing.mocap import ap_fit
-
-from preprocessing.mocap import identifiability
-
-from analysis.figures import abdominal as plots
-
-from preprocessing.mocap import reference
-
-from preprocessing.mocap import synthetic
+from preprocessing.mocap import ap_fit, identifiability, reference, synthetic
+from preprocessing.mocap.chain import DEG, TABLE3, APChainGeometry, APCoefficients, chain_poses, joint_coordinates
+from preprocessing.mocap.kinematics import ROM_DEG
 from preprocessing.mocap.markers import DIRECTIONS
 from preprocessing.mocap.pattern_search import PatternSearchOptions
 
@@ -41,17 +35,19 @@ COEF_UNITS = {"theta1_flex_p1": "deg/deg", "theta1_flex_p2": "deg/deg^2", "theta
 
 @dataclass(frozen=True)
 class StageConfig:
-    input: str = "synthetic"
-    seed: int = 20230712
-    n_subjects: int = 4
-    noise_m: float = 1e-3
-    rate_hz: float = 100.0
-    sagittal_sense: str = "thorax"
-    processing: reference.ProcessingSettings = field(default_factory=reference.ProcessingSettings)
-    fit: ap_fit.FitSettings = field(default_factory=ap_fit.FitSettings)
-    fit_raw: Mapping[str, Any] = field(default_factory=dict)
-    profile_half_width_units: float = 1.0
-    profile_points: int = 41
+    """The ``abdominal:`` config section (schema ``workflow/schemas/abdominal.schema.yaml``)."""
+
+    input: str
+    seed: int
+    n_subjects: int
+    noise_m: float
+    rate_hz: float
+    sagittal_sense: str
+    processing: reference.ProcessingSettings
+    fit: ap_fit.FitSettings
+    fit_raw: Mapping[str, Any]
+    profile_half_width_units: float
+    profile_points: int
 
     @property
     def synthetic(self) -> bool:
@@ -66,12 +62,8 @@ class StageConfig:
 
     @classmethod
     def from_mapping(cls, cfg: Mapping[str, Any] | None) -> "StageConfig":
-        """From the (schema-validated, defaults filled) ``abdominal:`` section; missing keys take defaults."""
-        from preprocessing.core.configuration import load_schema, validate_section
-
-        raw = json.loads(json.dumps(dict(cfg or {})))
-        schema = load_schema(Path(__file__).resolve().parents[2] / "workflow" / "schemas" / "abdominal.schema.yaml")
-        c = validate_section(raw, schema, "abdominal")
+        """From the ``abdominal:`` section, validated with the schema defaults filled in."""
+        c = validated_section("abdominal", cfg)
         pr, dt, ft, pf = c["processing"], c["dtw"], c["fit"], c["profiles"]
         proc = reference.ProcessingSettings(n_samples=pr["n_samples"], lowpass_hz=pr["lowpass_hz"],
                                             standing_s=pr["standing_s"], max_gap_frames=pr["max_gap_frames"],
@@ -95,7 +87,7 @@ def fit_settings(ft: Mapping[str, Any], dt: Mapping[str, Any]) -> ap_fit.FitSett
 
 
 # --------------------------------------------------------------------------------------------- rules
-def run_synthetic(out_dir: str | Path, manifest_path: str | Path, cfg: StageConfig) -> dict:
+def run_synthetic_mocap(out_dir: str | Path, manifest_path: str | Path, cfg: StageConfig) -> dict:
     t0 = time.perf_counter()
     man = synthetic.generate_cohort(out_dir, seed=cfg.seed, n_subjects=cfg.n_subjects, noise_m=cfg.noise_m,
                                     rate_hz=cfg.rate_hz, true=TABLE3, geom=cfg.geometry())
@@ -106,7 +98,7 @@ def run_synthetic(out_dir: str | Path, manifest_path: str | Path, cfg: StageConf
     return man
 
 
-def run_reference(input_dir: str | Path, out_subject: str | Path, out_reference: str | Path,
+def run_abdominal_reference_curves(input_dir: str | Path, out_subject: str | Path, out_reference: str | Path,
                   out_poly: str | Path, cfg: StageConfig) -> None:
     t0 = time.perf_counter()
     curves, all_syn = reference.cohort_curves(input_dir, cfg.processing)
@@ -133,7 +125,7 @@ def _panel_data(refs_csv: Path, subj_csv: Path) -> dict[tuple[str, str], dict]:
     return ref
 
 
-def run_fit(reference_csv: str | Path, subject_csv: str | Path, poly_json: str | Path,
+def run_abdominal_fit(reference_csv: str | Path, subject_csv: str | Path, poly_json: str | Path,
             manifest: str | Path | None, outputs: Mapping[str, str | Path], cfg: StageConfig) -> dict:
     """outputs keys: coefficients (json), recovery (csv), profiles_png, figures {direction: png}."""
     t_start = time.perf_counter()
@@ -243,9 +235,6 @@ def run_fit(reference_csv: str | Path, subject_csv: str | Path, poly_json: str |
 
 def ap_motion_summary(geom: APChainGeometry, p: APCoefficients = TABLE3) -> dict:
     """Plausibility numbers: AP centre displacement [mm] and AP normal tilt [deg] at each ROM end."""
-    from preprocessing.mocap.chain import chain_poses, joint_coordinates
-
-    from preprocessing.mocap.kinematics import ROM_DEG
     out = {}
     for d, (_, ax, sign, _) in DIRECTIONS.items():
         a = np.zeros(3)

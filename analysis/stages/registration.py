@@ -1,4 +1,9 @@
-"""The four registration stages as plain functions (called by the thin Snakemake scripts and tests).
+"""Stage functions of the registration (rules of ``workflow/rules/registration.smk``).
+
+``run_landmarks``               -> automatic landmarks on both skeletons (user CSVs override)
+``run_landmark_repeatability``  -> repeatability under seeded perturbations, registration landmark sets
+``run_affine_registration``     -> per-bone transforms, residual tables, plots, points after the transforms
+``run_surface_projection``      -> attachment points projected onto the target bone surfaces
 
 Inputs start from the reference-data record ``resources/reference_data.json``: the data lie beside
 it under ``vhp_lss/geometry`` and ``christophy_lumbar/geometry``. Outputs (``results/registration/``)
@@ -14,14 +19,15 @@ from typing import Mapping
 import numpy as np
 import pandas as pd
 
+from analysis.figures.registration import plot_bone
 from preprocessing.core import fileio
 from preprocessing.muscles.christophy import read_christophy_muscles
 from preprocessing.acquisition.reference_data import christophy_geometry, vhp_geometry
 from preprocessing.muscles.reference_skeleton import load_reference_bodies, muscles_to_reference_world, muscles_to_tgt_axes
 from preprocessing.registration.affine import (RegistrationConfig, annotate_repeatability, detect_skeleton, fit_all,
-                           landmark_residuals_table, landmarks_from_table, landmarks_table, plot_bone,
-                           project_points, projection_distances_table, register_points, registration_sets,
-                           repeatability, residuals_table, transforms_record)
+                                              landmark_residuals_table, landmarks_from_table, landmarks_table,
+                                              project_points, projection_distances_table, register_points,
+                                              registration_sets, repeatability, residuals_table, transforms_record)
 from preprocessing.registration.bones import REGISTERED_BONES, load_bones
 
 log = logging.getLogger(__name__)
@@ -52,7 +58,7 @@ def run_landmarks(record, out: Mapping[str, str | Path], cfg: RegistrationConfig
     return counts
 
 
-def run_repeatability(record, landmarks: Mapping[str, str | Path], out_csv, cfg: RegistrationConfig,
+def run_landmark_repeatability(record, landmarks: Mapping[str, str | Path], out_csv, cfg: RegistrationConfig,
                       progress: bool = True) -> pd.DataFrame:
     """Stage 2: repeatability of the automatic landmarks on both skeletons, registration sets."""
     t0 = time.perf_counter()
@@ -74,16 +80,18 @@ def run_repeatability(record, landmarks: Mapping[str, str | Path], out_csv, cfg:
     return rep
 
 
-def reference_muscles_tgt_axes(record):
+def reference_muscles_tgt_axes(record, skeleton):
     roots = geometry_roots(record)
     ms = read_christophy_muscles(roots["reference"] / "ChristophyMuscle.txt")
-    return muscles_to_tgt_axes(muscles_to_reference_world(ms, load_reference_bodies()))
+    return muscles_to_tgt_axes(muscles_to_reference_world(ms, skeleton))
 
 
-def run_affine(record, landmarks: Mapping[str, str | Path], repeatability_csv, out: Mapping[str, str | Path],
-               cfg: RegistrationConfig) -> dict:
+def run_affine_registration(record, landmarks: Mapping[str, str | Path], repeatability_csv,
+                            reference_bodies_csv: str | Path, out: Mapping[str, str | Path],
+                            cfg: RegistrationConfig) -> dict:
     """Stage 3: per-bone fits, transforms.json, residual tables, plots, points after the transforms.
 
+    ``reference_bodies_csv``: the reference body table (segment translations);
     ``out`` keys: transforms, residuals, landmark_residuals, affine_points, plots (dir)."""
     t0 = time.perf_counter()
     roots = geometry_roots(record)
@@ -97,13 +105,13 @@ def run_affine(record, landmarks: Mapping[str, str | Path], repeatability_csv, o
                  if lm.source.startswith("user:") and n in lms["reference"].get(b, {}) and n not in sets.get(b, [])]
         sets.setdefault(b, []).extend(extra)
     fits = fit_all(lms["reference"], lms["target"], sets, cfg.models)
-    sk = load_reference_bodies()
+    sk = load_reference_bodies(reference_bodies_csv)
     fileio.write_json(out["transforms"], transforms_record(fits, {b: sk[b].translation_m for b in fits}))
     _write_csv(residuals_table(fits), out["residuals"])
     _write_csv(landmark_residuals_table(fits), out["landmark_residuals"])
     ref_bones = load_bones("reference", roots["reference"])
     tgt_bones = load_bones("target", roots["target"])
-    pts = register_points(reference_muscles_tgt_axes(record), ref_bones, fits, cfg.pelvis_points_on_sacrum)
+    pts = register_points(reference_muscles_tgt_axes(record, sk), ref_bones, fits, cfg.pelvis_points_on_sacrum)
     _write_csv(pts, out["affine_points"])
     plots = Path(out["plots"])
     for b, f in fits.items():
@@ -113,7 +121,7 @@ def run_affine(record, landmarks: Mapping[str, str | Path], repeatability_csv, o
     return fits
 
 
-def run_projection(record, affine_points_csv, out: Mapping[str, str | Path], cfg: RegistrationConfig) -> pd.DataFrame:
+def run_surface_projection(record, affine_points_csv, out: Mapping[str, str | Path], cfg: RegistrationConfig) -> pd.DataFrame:
     """Stage 4: surface projection; ``out`` keys: registered_points, projection_distances."""
     t0 = time.perf_counter()
     roots = geometry_roots(record)

@@ -1,7 +1,7 @@
 """Inventory of what the importers read: counts per disc, fibre layer, ligament, facet and muscle group.
 
 Everything is counted from the imported objects (``load_passive_spine`` and, for the muscles, the
-Christophy reader ``preprocessing.muscles.christophy.read_christophy_muscles``), never copied from the spec.
+Christophy reader ``preprocessing.muscles.christophy.read_christophy_muscles``), never copied from a document.
 Volumes are reported in mm³ (``_mm3``) at this edge; positions inside the package stay SI.
 """
 from __future__ import annotations
@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from preprocessing.core.fileio import write_json, write_text
+from preprocessing.muscles.christophy import read_christophy_muscles
 from preprocessing.passive.ligament_io import AS_NAMES, MP_NAMES
 from preprocessing.passive.passive_model import FIBRE_LAYERS, FIBRE_REGIONS, PassiveSpineData, load_passive_spine
 
@@ -45,10 +46,6 @@ def _disc_entry(d) -> dict:
 
 def _muscle_entry(christophy_root: Path) -> dict:
     path = Path(christophy_root) / CHRISTOPHY_MUSCLE_FILE
-    try:
-        from preprocessing.muscles.christophy import read_christophy_muscles
-    except ImportError as exc:   # the reader is another engineer's module
-        return {"status": "not available", "reason": f"preprocessing.muscles.christophy not importable: {exc}"}
     ms = read_christophy_muscles(path)
     groups = [g for g in ms.count_by_group()]
     by_group = {g: {s: ms.count_by_group(s).get(g, 0) for s in ("R", "L")} for g in groups}
@@ -187,15 +184,3 @@ def inventory_markdown(inv: dict) -> str:
 def write_inventory(inv: dict, json_path: str | Path, md_path: str | Path) -> tuple[Path, Path]:
     """Write the inventory atomically as JSON and Markdown."""
     return write_json(json_path, inv), write_text(md_path, inventory_markdown(inv))
-
-
-def run(resources_root: str | Path, json_path: str | Path, md_path: str | Path) -> dict:
-    """Pipeline entry: inventory of ``resources_root`` (the folder holding reference_data.json)."""
-    from preprocessing.acquisition.reference_data import christophy_geometry, vhp_geometry
-
-    root = Path(resources_root)
-    inv = build_inventory(vhp_geometry(root), christophy_geometry(root))
-    write_inventory(inv, json_path, md_path)
-    t = inv["totals"]
-    log.info("inventory: %s", ", ".join(f"{k}={v}" for k, v in t.items()))
-    return inv

@@ -19,13 +19,12 @@ import urllib.request
 from dataclasses import dataclass
 from pathlib import Path
 
+from tqdm import tqdm
+
 from preprocessing.core.errors import LSSInputError, ReferenceDataError
 from preprocessing.core.fileio import atomic_path
 from preprocessing.core.tables import iter_rows
 
-PROJECT_ROOT = Path(__file__).resolve().parents[2]
-MANIFEST = PROJECT_ROOT / "data" / "reference_manifest.csv"
-DEFAULT_RESOURCES = PROJECT_ROOT / "resources"
 MIRROR_ENV = "LSS_REFERENCE_MIRROR"
 RAW_URL = "https://raw.githubusercontent.com/{repo}/{commit}/{path}"
 MANIFEST_COLUMNS = ("path", "dataset", "upstream_repo", "commit", "upstream_path", "sha256", "bytes",
@@ -51,7 +50,7 @@ class ManifestEntry:
         return RAW_URL.format(repo=self.upstream_repo, commit=self.commit, path=self.upstream_path)
 
 
-def read_manifest(path: str | Path = MANIFEST) -> list[ManifestEntry]:
+def read_manifest(path: str | Path) -> list[ManifestEntry]:
     """Read and validate the manifest; errors name the file and line."""
     path = Path(path)
     entries = []
@@ -100,9 +99,9 @@ def _download(entry: ManifestEntry, tmp: Path, retries: int = 3, timeout: float 
                              expected=f"reachable upstream, or {MIRROR_ENV} pointing to an offline mirror")
 
 
-def obtain(dest: str | Path = DEFAULT_RESOURCES, mirror: str | Path | None = None,
-           manifest: str | Path = MANIFEST, progress: bool = True) -> dict:
-    """Make ``dest`` hold every manifest file, verified. Returns a summary record.
+def obtain(dest: str | Path, manifest: str | Path, mirror: str | Path | None = None, progress: bool = True) -> dict:
+    """Make ``dest`` hold every file of ``manifest`` (``data/reference_manifest.csv``), verified.
+    Returns a summary record.
 
     ``mirror`` defaults to the ``LSS_REFERENCE_MIRROR`` environment variable; without it the
     pinned upstream files are downloaded. Files already present with the right hash are kept.
@@ -119,8 +118,6 @@ def obtain(dest: str | Path = DEFAULT_RESOURCES, mirror: str | Path | None = Non
     copied = kept = 0
     iterator = entries
     if progress:
-        from tqdm import tqdm
-
         iterator = tqdm(entries, desc="reference data", unit="file")
     for e in iterator:
         target = dest / e.path
@@ -149,16 +146,16 @@ def obtain(dest: str | Path = DEFAULT_RESOURCES, mirror: str | Path | None = Non
     }
 
 
-def resource_path(rel: str, root: str | Path = DEFAULT_RESOURCES) -> Path:
+def resource_path(rel: str, root: str | Path) -> Path:
     """Path of a manifest file under the resources folder (no I/O)."""
     return Path(root) / rel
 
 
-def vhp_geometry(root: str | Path = DEFAULT_RESOURCES) -> Path:
+def vhp_geometry(root: str | Path) -> Path:
     """Folder of the Visible Human passive-model geometry (``…/vhp_lss/geometry``)."""
     return Path(root) / "vhp_lss" / "geometry"
 
 
-def christophy_geometry(root: str | Path = DEFAULT_RESOURCES) -> Path:
+def christophy_geometry(root: str | Path) -> Path:
     """Folder of the Christophy reference muscle set and bones (``…/christophy_lumbar/geometry``)."""
     return Path(root) / "christophy_lumbar" / "geometry"

@@ -8,6 +8,7 @@ dotted key (e.g. ``passive.moment_Nm``) and what was expected.
 from __future__ import annotations
 
 import copy
+import json
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -31,6 +32,9 @@ def _with_defaults(cls):
 
 
 _DefaultingValidator = _with_defaults(Draft202012Validator)
+
+#: the workflow's schemas: the one source of every configuration default
+SCHEMA_DIR = Path(__file__).resolve().parents[2] / "workflow" / "schemas"
 
 
 def load_schema(path: str | Path) -> dict:
@@ -76,3 +80,11 @@ def validate_config(cfg: dict, schema_dir: str | Path, source: str | Path = "con
                 cfg[section] = {}
             validate_section(cfg[section], load_schema(schema_path), section, source)
     return cfg
+
+
+def validated_section(name: str, cfg: Mapping | None, schema_dir: str | Path = SCHEMA_DIR) -> dict:
+    """A plain copy of the config section ``name`` validated against ``<name>.schema.yaml``, schema
+    defaults filled in. Idempotent: a section the workflow already validated comes back unchanged, so
+    stage options built from it (``X.from_mapping``) read every value from the config or the schema."""
+    raw = json.loads(json.dumps(dict(cfg or {})))
+    return validate_section(raw, load_schema(Path(schema_dir) / f"{name}.schema.yaml"), name)

@@ -26,8 +26,6 @@ import numpy as np
 from preprocessing.core.errors import LSSInputError
 from preprocessing.core.tables import iter_rows, optional_float
 
-PROJECT_ROOT = Path(__file__).resolve().parents[2]
-AUXILIARY_BODIES_CSV = PROJECT_ROOT / "data" / "auxiliary_bodies.csv"
 MIRROR_Y = np.diag([1.0, -1.0, 1.0])
 
 _COLUMNS = ("name", "table1_row", "geometry", "dim_x_m", "dim_y_m", "dim_z_m", "radius_m", "length_m",
@@ -177,7 +175,7 @@ class AuxiliaryBodySet:
         return tuple(b.name for b in self.bodies)
 
 
-def load_auxiliary_bodies(path: str | Path = AUXILIARY_BODIES_CSV) -> AuxiliaryBodySet:
+def load_auxiliary_bodies(path: str | Path) -> AuxiliaryBodySet:
     """Read ``data/auxiliary_bodies.csv``; every row must cite a source."""
     path = Path(path)
     out = []

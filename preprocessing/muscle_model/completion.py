@@ -29,14 +29,26 @@ Steps (each recorded in ``Fascicle.corrections`` / ``MuscleSet.notes``):
 from __future__ import annotations
 
 import json
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Callable, Mapping
 
 import numpy as np
+import trimesh
 
+from preprocessing.core.configuration import validated_section
 from preprocessing.core.errors import LSSInputError
+from preprocessing.muscle_model.auxiliary_bodies import AuxiliaryBodySet
+from preprocessing.muscle_model.musculotendon import reference_lengths as _reference_lengths
+from preprocessing.muscle_model.thorax_substitute import (fit_substitute_thorax, fit_substitute_thorax_landmarks,
+                                                          humeral_head_centre)
+from preprocessing.muscle_model.transversus import (TAParameter, build_transversus, default_origins,
+                                                    lateral_wall_half_width, transverse_process_tip)
+from preprocessing.muscles.christophy import read_christophy_muscles
 from preprocessing.muscles.muscle_set import Fascicle, MuscleSet, PathPoint, WrapRef, strip_side
+from preprocessing.muscles.reference_skeleton import (ReferenceSkeleton, muscles_to_reference_world,
+                                                      muscles_to_tgt_axes, ref_to_tgt)
+from preprocessing.registration.bones import load_obj, reference_bone, target_bone
 
 #: fascicles (base names) whose ``pelvis`` points lie on the sacrum (spec §0.6)
 PELVIS_POINTS_ON_SACRUM: tuple[str, ...] = ("MF_m3t.1", "MF_m3t.2", "MF_m3t.3", "MF_m4t.2", "MF_m4t.3",
@@ -44,22 +56,27 @@ PELVIS_POINTS_ON_SACRUM: tuple[str, ...] = ("MF_m3t.1", "MF_m3t.2", "MF_m3t.3", 
 #: reference wrap object → project wrap surface (Table 1 names, data/auxiliary_bodies.csv)
 WRAP_MAP: Mapping[str, str] = {"Chest_r": "thoracic_wrap_r", "Chest_l": "thoracic_wrap_l",
                                "Cylinder": "lumbar_wrap", "Cylinder2": "lumbar_wrap"}
-THORACIC_WRAPS = ("thoracic_wrap_r", "thoracic_wrap_l")
-LUMBAR_WRAPS = ("lumbar_wrap",)
 MIRROR_NAME = {"humerus_r": "humerus_l", "humerus_l": "humerus_r",
                "thoracic_wrap_r": "thoracic_wrap_l", "thoracic_wrap_l": "thoracic_wrap_r"}
 #: bodies the registration stage maps (preprocessing.registration.bones.REGISTERED_BONES)
 REGISTERED_BODIES = ("L1", "L2", "L3", "L4", "L5", "sacrum", "pelvis", "humerus_r", "humerus_l")
 ABDOMINAL_PLATE = "abdominal_plate"
-#: Table 2 right-side fascicle counts (Remus et al. 2023)
-TABLE2_COUNTS: Mapping[str, int] = {"QL": 18, "PM": 11, "MF": 25, "IT": 8, "IL": 4, "LT": 21, "LL": 5, "RA": 1,
-                                    "IO": 6, "EO": 6, "LD": 14, "TA": 10}
-#: Table 2 wrapped-fascicle counts per group: (lumbar body, thoracic body)
-TABLE2_WRAPPED: Mapping[str, tuple[int, int]] = {"QL": (0, 0), "PM": (0, 0), "MF": (1, 0), "IT": (7, 0),
-                                                 "IL": (4, 0), "LT": (2, 5), "LL": (1, 0), "RA": (0, 0),
-                                                 "IO": (0, 0), "EO": (0, 0), "LD": (3, 14), "TA": (0, 0)}
-
 Transform = Callable[[np.ndarray], np.ndarray]
+
+
+@dataclass(frozen=True)
+class CompletionOptions:
+    """Completion keys of the ``muscle_model:`` config section (schema ``muscle_model.schema.yaml``)."""
+
+    include_ta: bool
+    ta_pcsa_per_side_cm2: float | None    # None: the TA parameter table's value
+    ta_fibre_ratio: float | None          # None: the TA parameter table's value
+
+    @classmethod
+    def from_mapping(cls, cfg: Mapping) -> "CompletionOptions":
+        c = validated_section("muscle_model", cfg)
+        return cls(include_ta=bool(c["include_ta"]), ta_pcsa_per_side_cm2=c["ta_pcsa_per_side_cm2"],
+                   ta_fibre_ratio=c["ta_fibre_ratio"])
 
 
 # --- transforms --------------------------------------------------------------------------------
@@ -293,31 +310,6 @@ def symmetry_error_m(muscles: MuscleSet) -> float:
     return worst
 
 
-def wrapped_counts(muscles: MuscleSet, side: str = "R") -> dict[str, tuple[int, int]]:
-    """Per group: (fascicles wrapping the lumbar body, fascicles wrapping a thoracic body)."""
-    out: dict[str, tuple[int, int]] = {}
-    for f in muscles.select(side=side):
-        names = {w.name for w in f.wrap}
-        lum, tho = out.get(f.group, (0, 0))
-        out[f.group] = (lum + bool(names & set(LUMBAR_WRAPS)), tho + bool(names & set(THORACIC_WRAPS)))
-    return out
-
-
-def table2_comparison(muscles: MuscleSet, include_ta: bool = True) -> list[dict]:
-    """Rows comparing fascicle and wrapped counts per group (right side) with Table 2."""
-    counts = muscles.count_by_group("R")
-    wraps = wrapped_counts(muscles, "R")
-    rows = []
-    for g, n in TABLE2_COUNTS.items():
-        if g == "TA" and not include_ta:
-            continue
-        lum, tho = wraps.get(g, (0, 0))
-        rows.append({"group": g, "fascicles": counts.get(g, 0), "table2_fascicles": n,
-                     "wrapped_lumbar": lum, "table2_wrapped_lumbar": TABLE2_WRAPPED[g][0],
-                     "wrapped_thoracic": tho, "table2_wrapped_thoracic": TABLE2_WRAPPED[g][1]})
-    return rows
-
-
 #: why the data differ from Table 2's wrapped counts (written into the summary)
 WRAP_DIFFERENCE_REASON = (
     "The reference file assigns wrap objects to 8 right fascicles of the lumbar group set (IL_L1-L4, IL_R5-R6, "
@@ -330,32 +322,24 @@ WRAP_DIFFERENCE_REASON = (
 # --- end-to-end build on the real data ----------------------------------------------------------
 
 def build_completed_model(christophy_geometry: str | Path, vhp_geometry: str | Path,
-                          transforms: Mapping[str, np.ndarray], registered=None, include_ta: bool = True,
+                          transforms: Mapping[str, np.ndarray], skeleton: ReferenceSkeleton, aux: AuxiliaryBodySet,
+                          ta_parameters: Mapping[str, TAParameter] | None, registered=None, include_ta: bool = True,
                           ta_pcsa_per_side_cm2: float | None = None, ta_fibre_ratio: float | None = None,
                           registered_source: str | Path | None = None, landmarks=None):
     """Run steps 1–5 on the real inputs.
 
-    Returns ``(muscles, thorax_transform, reference_lengths, extras)`` where ``muscles`` is the
+    ``skeleton``: the reference body table (``load_reference_bodies``); ``aux``: the Table 1 bodies
+    (``load_auxiliary_bodies``); ``ta_parameters``: the TA table (``load_ta_parameters``; needed when
+    ``include_ta``). Returns ``(muscles, thorax_transform, reference_lengths, extras)`` where ``muscles`` is the
     complete target-frame set (both sides), ``reference_lengths`` maps fascicle names to REF path
     lengths and ``extras`` holds geometry for figures/export (substitute thorax mesh, TGT bone
     centroids, TA origin info). ``landmarks``: optional ``(reference_table, target_table)`` of the
     registration stage (pandas); with them the substitute thorax is fitted to the L1 recipe-A landmarks
-    and humeral heads exactly as spec §4.2, without them the fallback of
+    and humeral heads, without them the fallback of
     :func:`preprocessing.muscle_model.thorax_substitute.fit_substitute_thorax` is used.
     """
-    import trimesh
-
-    from preprocessing.muscle_model.auxiliary_bodies import load_auxiliary_bodies
-    from preprocessing.muscles.christophy import read_christophy_muscles
-    from preprocessing.muscle_model.musculotendon import reference_lengths as _reference_lengths
-    from preprocessing.muscles.reference_skeleton import load_reference_bodies, muscles_to_reference_world, muscles_to_tgt_axes, ref_to_tgt
-    from preprocessing.registration.bones import load_obj, reference_bone, target_bone
-    from preprocessing.muscle_model.thorax_substitute import fit_substitute_thorax, fit_substitute_thorax_landmarks, humeral_head_centre
-    from preprocessing.muscle_model.transversus import (build_transversus, default_origins, lateral_wall_half_width, load_ta_parameters,
-                              transverse_process_tip)
-
     cg, vg = Path(christophy_geometry), Path(vhp_geometry)
-    sk = load_reference_bodies()
+    sk = skeleton
     ref = read_christophy_muscles(cg / "ChristophyMuscle.txt")
     tgtax = muscles_to_tgt_axes(muscles_to_reference_world(ref, sk))
     if "L1" not in transforms:
@@ -372,7 +356,6 @@ def build_completed_model(christophy_geometry: str | Path, vhp_geometry: str | P
         tgt_hh = {s: humeral_head_centre(tgt_bones[f"humerus_{s.lower()}"].mesh.vertices)[0] for s in "RL"}
         thorax = fit_substitute_thorax(ref_l1, transforms["L1"], ref_hh, tgt_hh)
         thorax_how = "REF L1 vertices through the L1 transform + sphere-fitted humeral heads x3 (fallback)"
-    aux = load_auxiliary_bodies()
     ab = sk["abdomen"]
     abdomen = plate_correspondence(ref_to_tgt(ab.translation_m), np.abs(ref_to_tgt(ab.mesh_scale)),
                                    aux["abdominal_plate"])
@@ -384,7 +367,9 @@ def build_completed_model(christophy_geometry: str | Path, vhp_geometry: str | P
     extras = {"thorax_mesh": thorax_mesh, "target_bones": tgt_bones, "aux": aux, "ta_origins": (),
               "thorax_fit": thorax_how}
     if include_ta:
-        params = load_ta_parameters()
+        if ta_parameters is None:
+            raise ValueError("include_ta needs the TA parameter table")
+        params = ta_parameters
         rib = load_obj(cg / "ribcage_s.obj")
         comps = rib.split(only_watertight=False)
         cart = max(comps, key=lambda c: len(c.vertices))     # sternum + costal cartilages (spec §3.1)
@@ -404,65 +389,3 @@ def build_completed_model(christophy_geometry: str | Path, vhp_geometry: str | P
     com["thorax"] = thorax.apply(ref_to_tgt(th.translation_m + th.com_m)[None])[0]
     extras["com_by_body"] = com
     return full, thorax, _reference_lengths(tgtax), extras
-
-
-# --- stage entry points (called by the thin Snakemake scripts) ----------------------------------
-
-def run_completion(record: str | Path, registered_csv: str | Path, transforms_json: str | Path,
-                   out: Mapping[str, str | Path], cfg: Mapping | None = None,
-                   landmarks: Mapping[str, str | Path] | None = None) -> MuscleSet:
-    """Stage 5/6: complete the muscle set; ``out`` keys: muscles, reference_lengths, thorax_mesh,
-    thorax_transform, body_masses, report; ``landmarks``: {"reference": csv, "target": csv} or None."""
-    import logging
-    import time
-
-    import pandas as pd
-
-    from preprocessing.core import fileio
-    from preprocessing.muscle_model.osim_export import body_masses_for_export
-    from preprocessing.acquisition.reference_data import christophy_geometry, vhp_geometry
-    from preprocessing.muscles.reference_skeleton import load_reference_bodies
-
-    log = logging.getLogger(__name__)
-    t0 = time.perf_counter()
-    cfg = dict(cfg or {})
-    include_ta = bool(cfg.get("include_ta", True))
-    root = Path(record).parent
-    registered = pd.read_csv(registered_csv)
-    transforms = load_transforms(transforms_json)
-    full, thorax, lref, extras = build_completed_model(
-        christophy_geometry(root), vhp_geometry(root), transforms, registered, include_ta,
-        cfg.get("ta_pcsa_per_side_cm2"), cfg.get("ta_fibre_ratio"), registered_csv,
-        None if landmarks is None else (pd.read_csv(landmarks["reference"]), pd.read_csv(landmarks["target"])))
-    with fileio.atomic_path(out["muscles"]) as tmp:
-        full.to_frame().to_csv(tmp, index=False, float_format="%.12g")
-    with fileio.atomic_path(out["reference_lengths"]) as tmp:
-        pd.DataFrame({"fascicle": list(lref), "reference_musculotendon_length_m": list(lref.values())}).to_csv(
-            tmp, index=False, float_format="%.12g")
-    with fileio.atomic_path(out["thorax_mesh"]) as tmp:
-        extras["thorax_mesh"].export(tmp, file_type="obj")
-    fileio.write_json(out["thorax_transform"], {
-        "description": "substitute target thorax (reference_model.md §4.2): x' = R S (x - o) + o + t, "
-                       "S = diag(s_h, s_h, s_v), target axes, metres",
-        "fitted_to": extras["thorax_fit"], "s_h": thorax.s_h, "s_v": thorax.s_v,
-        "rotation_vector_deg": thorax.rotation_deg.tolist(),
-        "t_m": thorax.t_m.tolist(), "origin_m": thorax.origin_m.tolist(), "matrix": thorax.matrix.tolist(),
-        "rms_l1_m": thorax.rms_l1_m, "residual_humeral_heads_m": list(thorax.residual_hh_m)})
-    masses = body_masses_for_export({n: b.mesh for n, b in extras["target_bones"].items()}, load_reference_bodies(),
-                                    extras["com_by_body"]["thorax"])
-    rows = [{"body": m.name, "mass_kg": m.mass_kg, "com_x_m": m.com_m[0], "com_y_m": m.com_m[1], "com_z_m": m.com_m[2],
-             **{f"i{k}_kg_m2": v for k, v in zip(("xx", "yy", "zz", "xy", "xz", "yz"), m.inertia_kg_m2)},
-             "source": m.source} for m in masses.values()]
-    with fileio.atomic_path(out["body_masses"]) as tmp:
-        pd.DataFrame(rows).to_csv(tmp, index=False, float_format="%.9g")
-    sym = symmetry_error_m(full)
-    fileio.write_json(out["report"], {
-        "fascicles": full.count_by_side(), "groups_right": full.count_by_group("R"),
-        "groups_left": full.count_by_group("L"), "include_ta": include_ta, "symmetry_error_m": sym,
-        "table2": table2_comparison(full, include_ta), "wrap_difference_reason": WRAP_DIFFERENCE_REASON,
-        "ta_origins": [{"fascicle": o.label + "_r", "region": o.region, "body": o.body,
-                        "position_m": np.asarray(o.position_m).tolist()} for o in extras["ta_origins"]],
-        "notes": list(full.notes), "corrections": list(full.select(side="R").corrections)})
-    log.info("muscle completion: %s fascicles, symmetry %.2e m, thorax s_h %.3f s_v %.3f, %.1f s",
-             full.count_by_side(), sym, thorax.s_h, thorax.s_v, time.perf_counter() - t0)
-    return full

@@ -11,12 +11,14 @@ from pathlib import Path
 from typing import Sequence
 
 import numpy as np
+import pandas as pd
 
 from preprocessing.core.errors import LSSInputError
-from preprocessing.core.fileio import atomic_path, save_figure
-from preprocessing.muscle_model.completion import LUMBAR_WRAPS, THORACIC_WRAPS
+from preprocessing.core.fileio import atomic_path
+from preprocessing.muscle_model.auxiliary_bodies import AuxiliaryBodySet
+from preprocessing.muscle_model.groups import TABLE2_COUNTS, TABLE2_WRAPPED, wrapped_counts, wraps_lumbar, wraps_thoracic
+from preprocessing.muscle_model.musculotendon import MusculotendonParameters, group_summary
 from preprocessing.muscles.muscle_set import Fascicle, MuscleSet, PathPoint, WrapRef
-from preprocessing.muscle_model.musculotendon import MusculotendonParameters
 
 # column → (JSON type, unit, description)
 COLUMNS: dict[str, tuple[str, str, str]] = {
@@ -62,8 +64,6 @@ def table_schema() -> dict:
 
 
 def muscle_frame(muscles: MuscleSet, params: Sequence[MusculotendonParameters]):
-    import pandas as pd
-
     by = {p.fascicle: p for p in params}
     rows = []
     for f in muscles:
@@ -77,7 +77,7 @@ def muscle_frame(muscles: MuscleSet, params: Sequence[MusculotendonParameters]):
                 "fascicle": f.name, "side": f.side, "group": f.group, "activation_group": f"{f.group}_{f.side}",
                 "point_index": i, "n_points": f.n_points, "body": pt.body, "kind": pt.kind, "is_via": pt.kind == "via",
                 "x_m": pt.position_m[0], "y_m": pt.position_m[1], "z_m": pt.position_m[2], "wrap_surfaces": wrap,
-                "wraps_lumbar": bool(names & set(LUMBAR_WRAPS)), "wraps_thoracic": bool(names & set(THORACIC_WRAPS)),
+                "wraps_lumbar": wraps_lumbar(names), "wraps_thoracic": wraps_thoracic(names),
                 "dataset": p.dataset, "pcsa_m2": p.pcsa_m2, "F0_ref_N": p.F0_ref_N, "mass_ratio": p.mass_ratio,
                 "length_ratio": p.length_ratio, "max_isometric_force_N": p.max_isometric_force_N,
                 "musculotendon_length_m": p.musculotendon_length_m,
@@ -99,8 +99,6 @@ def write_muscle_table(muscles: MuscleSet, params: Sequence[MusculotendonParamet
 
 def read_muscle_table(csv_path: str | Path) -> tuple[MuscleSet, list[MusculotendonParameters]]:
     """Inverse of :func:`write_muscle_table`."""
-    import pandas as pd
-
     path = Path(csv_path)
     try:
         df = pd.read_csv(path, keep_default_na=False, na_values=[""])
@@ -136,27 +134,10 @@ def read_muscle_table(csv_path: str | Path) -> tuple[MuscleSet, list[Musculotend
     return MuscleSet(tuple(fas), "target", str(path)), params
 
 
-# --- QA outputs: per-group summary and the three views of the paper's Figure 1 -------------------
-
-#: colours per group (tab20-like, fixed so that figures are comparable between runs)
-GROUP_COLOURS = {"QL": "#1f77b4", "PM": "#ff7f0e", "MF": "#2ca02c", "IT": "#d62728", "IL": "#9467bd",
-                 "LT": "#8c564b", "LL": "#e377c2", "RA": "#7f7f7f", "IO": "#bcbd22", "EO": "#17becf",
-                 "LD": "#393b79", "TA": "#e7ba52"}
-#: Figure 1 views: name → (horizontal screen axis, title) with vertical = +z
-FIGURE1_VIEWS = {
-    "A_right_lateral": (np.array([1.0, 0.0, 0.0]), "(A) right lateral"),
-    "B_right_front": (np.array([1.0, 1.0, 0.0]) / np.sqrt(2.0), "(B) right front"),
-    "C_left_rear": (np.array([-1.0, -1.0, 0.0]) / np.sqrt(2.0), "(C) left rear"),
-}
-
+# --- QA tables: per-group summary against Table 2, wrap contact ----------------------------------
 
 def group_summary_frame(muscles: MuscleSet, params: Sequence[MusculotendonParameters], include_ta: bool = True):
     """Per group and side: fascicles, Table 2 count, wrapped counts vs Table 2, ΣF0, ΣPCSA."""
-    import pandas as pd
-
-    from preprocessing.muscle_model.completion import TABLE2_COUNTS, TABLE2_WRAPPED, wrapped_counts
-    from preprocessing.muscle_model.musculotendon import group_summary
-
     summ = {(r["group"], r["side"]): r for r in group_summary(list(params))}
     rows = []
     for side in ("R", "L"):
@@ -176,10 +157,8 @@ def group_summary_frame(muscles: MuscleSet, params: Sequence[MusculotendonParame
     return pd.DataFrame(rows)
 
 
-def wrap_contact_frame(muscles: MuscleSet, aux):
+def wrap_contact_frame(muscles: MuscleSet, aux: AuxiliaryBodySet):
     """Per wrapped fascicle and surface: fraction of the straight path inside the surface at the neutral pose."""
-    import pandas as pd
-
     rows = []
     for f in muscles:
         for w in f.wrap:
@@ -192,88 +171,7 @@ def wrap_contact_frame(muscles: MuscleSet, aux):
     return pd.DataFrame(rows, columns=["fascicle", "group", "side", "surface", "inside_fraction"])
 
 
-def plot_figure1(muscles: MuscleSet, aux, path: str | Path, bone_vertices: dict | None = None,
-                 max_bone_points: int = 4000, seed: int = 0) -> None:
-    """The three views of the paper's Figure 1 (orthographic), muscles coloured by group."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.lines import Line2D
-
-    rng = np.random.default_rng(seed)
-    fig, axes = plt.subplots(1, 3, figsize=(18, 8.5))
-    for ax, (key, (h, title)) in zip(axes, FIGURE1_VIEWS.items()):
-        for name, V in (bone_vertices or {}).items():
-            V = np.asarray(V, float)
-            if len(V) > max_bone_points:
-                V = V[rng.choice(len(V), max_bone_points, replace=False)]
-            ax.scatter(V @ h, V[:, 2], s=0.8, c="0.6", linewidths=0, zorder=1)
-        for a in aux:
-            if a.geometry == "ellipsoid":
-                u, v = np.meshgrid(np.linspace(0, 2 * np.pi, 60), np.linspace(0, np.pi, 30))
-                L = np.c_[(np.cos(u) * np.sin(v)).ravel(), (np.sin(u) * np.sin(v)).ravel(), np.cos(v).ravel()]
-                P = a.to_world(L * a.semi_axes_m)
-            else:
-                u, s = np.meshgrid(np.linspace(0, 2 * np.pi, 60), np.linspace(-0.5, 0.5, 15))
-                L = np.c_[a.radius_m * np.cos(u).ravel(), a.radius_m * np.sin(u).ravel(), a.length_m * s.ravel()]
-                P = a.to_world(L)
-            ax.scatter(P @ h, P[:, 2], s=0.2, c="c", alpha=0.25, linewidths=0, zorder=2)
-        for f in muscles:
-            P = f.positions_m
-            ax.plot(P @ h, P[:, 2], "-", lw=0.8, color=GROUP_COLOURS.get(f.group, "r"), zorder=3)
-        ax.set_title(title)
-        ax.set_aspect("equal")
-        ax.set_xlabel("horizontal screen axis (m)")
-        ax.set_ylabel("z superior (m)")
-    handles = [Line2D([], [], color=c, label=g) for g, c in GROUP_COLOURS.items()
-               if any(f.group == g for f in muscles)]
-    fig.legend(handles=handles, loc="lower center", ncol=len(handles))
-    fig.suptitle("lss-hybrid muscle model at the neutral pose (auxiliary bodies cyan, bones grey)")
-    save_figure(fig, path, dpi=130)
-
-
-def plot_group_summary(summary, path: str | Path) -> None:
-    """Bar chart: right-side ΣF0 per group, and fascicle/wrap counts against Table 2."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    s = summary[summary["side"] == "R"]
-    x = np.arange(len(s))
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(14, 5))
-    a1.bar(x, s["sum_F0_N"])
-    a1.set_xticks(x, s["group"])
-    a1.set_ylabel("sum of F0 per group, right side (N)")
-    w = 0.2
-    for k, (col, lab) in enumerate((("fascicles", "fascicles"), ("table2_fascicles", "Table 2"),
-                                    ("wrapped_lumbar", "lumbar-wrapped"), ("table2_wrapped_lumbar", "Table 2 lumbar"))):
-        a2.bar(x + (k - 1.5) * w, s[col], w, label=lab)
-    a2.plot(x, s["wrapped_thoracic"], "k^", label="thoracic-wrapped")
-    a2.plot(x, s["table2_wrapped_thoracic"], "kv", mfc="none", label="Table 2 thoracic")
-    a2.set_xticks(x, s["group"])
-    a2.set_ylabel("count (right side)")
-    a2.legend(fontsize=8)
-    fig.tight_layout()
-    save_figure(fig, path, dpi=110)
-
-
-def run_figures(table_csv: str | Path, record: str | Path, thorax_obj: str | Path, out: dict, seed: int = 0) -> None:
-    """QA figures; ``out`` keys: figure1 (PNG), summary_plot (PNG), wrap_contact (CSV)."""
-    import pandas as pd
-
-    from preprocessing.muscle_model.auxiliary_bodies import load_auxiliary_bodies
-    from preprocessing.acquisition.reference_data import vhp_geometry
-    from preprocessing.registration.bones import load_obj, target_bone
-
-    muscles, params = read_muscle_table(table_csv)
-    aux = load_auxiliary_bodies()
-    vg = vhp_geometry(Path(record).parent)
-    bones = {n: target_bone(vg, n).mesh.vertices for n in ("L1", "L2", "L3", "L4", "L5", "sacrum", "pelvis",
-                                                            "humerus_r", "humerus_l")}
-    bones["thorax"] = load_obj(thorax_obj).vertices
-    plot_figure1(muscles, aux, out["figure1"], bones, seed=seed)
-    plot_group_summary(group_summary_frame(muscles, params, any(f.group == "TA" for f in muscles)), out["summary_plot"])
-    with atomic_path(out["wrap_contact"]) as tmp:
-        wrap_contact_frame(muscles, aux).to_csv(tmp, index=False, float_format="%.6g")
+def write_frame(df: pd.DataFrame, path: str | Path, float_format: str = "%.9g") -> None:
+    """One of the muscle model's tables as CSV, written atomically."""
+    with atomic_path(path) as tmp:
+        df.to_csv(tmp, index=False, float_format=float_format)

@@ -22,34 +22,54 @@ wrapped fascicles ``l^MT`` is the via-point polyline length (see the OpenSim cro
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Mapping
 
 import numpy as np
 
+from preprocessing.core.configuration import validated_section
 from preprocessing.core.errors import LSSInputError
 from preprocessing.core.tables import iter_rows
 from preprocessing.muscles.muscle_set import MuscleSet
 
-PROJECT_ROOT = Path(__file__).resolve().parents[2]
-SARCOMERE_CSV = PROJECT_ROOT / "data" / "muscle_sarcomere_lengths.csv"
-BODY_MASS_CSV = PROJECT_ROOT / "data" / "body_masses.csv"
-OPTIMAL_SARCOMERE_LENGTH_UM = 2.8
+#: body mass table subject of the target model and the reference data sets (data/body_masses.csv)
+TARGET_SUBJECT = "visible_human_male"
+DATASETS = ("christophy_2012", "bayoglu_2017")
 CM2 = 1e-4  # m² per cm²
 N_PER_CM2 = 1e4  # Pa per N/cm²
 
 
 @dataclass(frozen=True)
 class MusculotendonSettings:
-    specific_tension_N_per_cm2: float = 100.0
-    reference_specific_tension_N_per_cm2: float = 46.0
-    optimal_sarcomere_length_um: float = OPTIMAL_SARCOMERE_LENGTH_UM
-    body_mass_kg: float | None = None
-    reference_body_mass_kg: Mapping[str, float | None] | None = None  # data set → mass
+    """Eq. 1 settings: the ``muscle_model:`` config section, body masses completed from the body mass table."""
+
+    specific_tension_N_per_cm2: float
+    reference_specific_tension_N_per_cm2: float
+    optimal_sarcomere_length_um: float
+    body_mass_kg: float | None
+    reference_body_mass_kg: Mapping[str, float | None]  # data set → mass
+
+    @classmethod
+    def from_mapping(cls, cfg: Mapping) -> "MusculotendonSettings":
+        """From the ``muscle_model:`` section (validated, schema defaults filled in); body masses left
+        ``null`` stay None until :meth:`with_body_masses`."""
+        c = validated_section("muscle_model", cfg)
+        return cls(specific_tension_N_per_cm2=float(c["specific_tension_N_per_cm2"]),
+                   reference_specific_tension_N_per_cm2=float(c["reference_specific_tension_N_per_cm2"]),
+                   optimal_sarcomere_length_um=float(c["optimal_sarcomere_length_um"]),
+                   body_mass_kg=c["body_mass_kg"],
+                   reference_body_mass_kg={k: c["reference_body_mass_kg"].get(k) for k in DATASETS})
+
+    def with_body_masses(self, table: Mapping[str, tuple[float | None, str]]) -> "MusculotendonSettings":
+        """Body masses left None taken from the body mass table (:func:`load_body_masses`; empty there =
+        not sourced, mass ratio 1); the config overrides the table."""
+        ref = {k: v if v is not None else table.get(k, (None, ""))[0] for k, v in self.reference_body_mass_kg.items()}
+        body = self.body_mass_kg if self.body_mass_kg is not None else table.get(TARGET_SUBJECT, (None, ""))[0]
+        return replace(self, body_mass_kg=body, reference_body_mass_kg=ref)
 
     def mass_ratio(self, dataset: str) -> tuple[float, str]:
-        ref = (self.reference_body_mass_kg or {}).get(dataset)
+        ref = self.reference_body_mass_kg.get(dataset)
         if self.body_mass_kg is None or ref is None:
             return 1.0, "b/b_ref = 1: body mass not sourced (data/body_masses.csv)"
         return float(self.body_mass_kg) / float(ref), f"b/b_ref = {self.body_mass_kg}/{ref} kg"
@@ -78,7 +98,7 @@ class MusculotendonParameters:
     notes: str
 
 
-def load_sarcomere_lengths(path: str | Path = SARCOMERE_CSV) -> dict[str, float]:
+def load_sarcomere_lengths(path: str | Path) -> dict[str, float]:
     """Group → sarcomere length [m]."""
     path = Path(path)
     out = {}
@@ -94,7 +114,7 @@ def load_sarcomere_lengths(path: str | Path = SARCOMERE_CSV) -> dict[str, float]
     return out
 
 
-def load_body_masses(path: str | Path = BODY_MASS_CSV) -> dict[str, tuple[float | None, str]]:
+def load_body_masses(path: str | Path) -> dict[str, tuple[float | None, str]]:
     """Subject → (mass kg or None if not sourced, source)."""
     path = Path(path)
     out = {}
@@ -193,52 +213,3 @@ def group_summary(params: list[MusculotendonParameters]) -> list[dict]:
         r["mean_musculotendon_length_m"] = float(np.mean(r.pop("_lmt")))
         out.append(r)
     return out
-
-
-def settings_from_config(cfg: Mapping | None) -> MusculotendonSettings:
-    """Settings from the ``muscle_model:`` config section (schema defaults apply when keys are absent).
-
-    Body masses left ``null`` in the config are taken from ``data/body_masses.csv`` (empty there = not
-    sourced, mass ratio 1)."""
-    cfg = dict(cfg or {})
-    ref = dict(cfg.get("reference_body_mass_kg") or {})
-    table = load_body_masses()                    # data/body_masses.csv; the config overrides it
-    if cfg.get("body_mass_kg") is None:
-        cfg["body_mass_kg"] = table.get("visible_human_male", (None, ""))[0]
-    for k in ("christophy_2012", "bayoglu_2017"):
-        if ref.get(k) is None:
-            ref[k] = table.get(k, (None, ""))[0]
-    return MusculotendonSettings(
-        specific_tension_N_per_cm2=float(cfg.get("specific_tension_N_per_cm2", 100.0)),
-        reference_specific_tension_N_per_cm2=float(cfg.get("reference_specific_tension_N_per_cm2", 46.0)),
-        optimal_sarcomere_length_um=float(cfg.get("optimal_sarcomere_length_um", OPTIMAL_SARCOMERE_LENGTH_UM)),
-        body_mass_kg=cfg.get("body_mass_kg"),
-        reference_body_mass_kg={"christophy_2012": ref.get("christophy_2012"), "bayoglu_2017": ref.get("bayoglu_2017")})
-
-
-def run_musculotendon(muscles_csv: str | Path, reference_lengths_csv: str | Path, out: Mapping[str, str | Path],
-                      cfg: Mapping | None = None):
-    """Stage 7: parameters; ``out`` keys: table (CSV), schema (JSON), summary (CSV)."""
-    import logging
-
-    import pandas as pd
-
-    from preprocessing.muscle_model.muscle_table import group_summary_frame, write_muscle_table
-    from preprocessing.muscles.muscle_set import MuscleSet
-
-    log = logging.getLogger(__name__)
-    cfg = dict(cfg or {})
-    muscles = MuscleSet.from_frame(pd.read_csv(muscles_csv, keep_default_na=False, na_values=[""]), frame="target",
-                                   source=str(muscles_csv))
-    lref = pd.read_csv(reference_lengths_csv)
-    lengths = dict(zip(lref["fascicle"].astype(str), lref["reference_musculotendon_length_m"].astype(float)))
-    params = compute_parameters(muscles, lengths, settings_from_config(cfg), load_sarcomere_lengths())
-    write_muscle_table(muscles, params, out["table"], out["schema"])
-    summary = group_summary_frame(muscles, params, bool(cfg.get("include_ta", True)))
-    from preprocessing.core.fileio import atomic_path
-
-    with atomic_path(out["summary"]) as tmp:
-        summary.to_csv(tmp, index=False, float_format="%.9g")
-    tot = {s: float(summary.loc[summary["side"] == s, "sum_F0_N"].sum()) for s in ("R", "L")}
-    log.info("musculotendon parameters: %d fascicles, total F0 per side %s N", len(params), tot)
-    return params

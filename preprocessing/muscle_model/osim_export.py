@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Mapping, Sequence
 
 import numpy as np
+import pandas as pd
 from scipy.spatial.transform import Rotation
 
 from preprocessing.muscle_model.auxiliary_bodies import AuxiliaryBodySet
@@ -193,21 +194,18 @@ def body_masses_for_export(target_meshes: Mapping, skeleton, thorax_com_m: np.nd
     return out
 
 
-def run_osim_export(table_csv: str | Path, body_masses_csv: str | Path, out_osim: str | Path) -> None:
-    """Stage 8: ``.osim`` from the muscle table and the body mass table."""
-    import logging
+def body_mass_frame(masses: Mapping[str, BodyMass]) -> pd.DataFrame:
+    """The body mass table (``body_mass_properties.csv``): one row per body, SI units."""
+    rows = [{"body": m.name, "mass_kg": m.mass_kg, "com_x_m": m.com_m[0], "com_y_m": m.com_m[1], "com_z_m": m.com_m[2],
+             **{f"i{k}_kg_m2": v for k, v in zip(("xx", "yy", "zz", "xy", "xz", "yz"), m.inertia_kg_m2)},
+             "source": m.source} for m in masses.values()]
+    return pd.DataFrame(rows)
 
-    import pandas as pd
 
-    from preprocessing.muscle_model.auxiliary_bodies import load_auxiliary_bodies
-    from preprocessing.muscle_model.muscle_table import read_muscle_table
-
-    muscles, params = read_muscle_table(table_csv)
-    bm = pd.read_csv(body_masses_csv)
-    masses = {str(r.body): BodyMass(str(r.body), float(r.mass_kg), (r.com_x_m, r.com_y_m, r.com_z_m),
-                                    (r.ixx_kg_m2, r.iyy_kg_m2, r.izz_kg_m2, r.ixy_kg_m2, r.ixz_kg_m2, r.iyz_kg_m2),
-                                    str(r.source))
-              for r in bm.itertuples()}
-    write_osim(out_osim, muscles, params, load_auxiliary_bodies(), masses)
-    logging.getLogger(__name__).info("osim export: %d muscles, %d path points -> %s", len(muscles),
-                                     muscles.n_points(), out_osim)
+def read_body_masses(path: str | Path) -> dict[str, BodyMass]:
+    """Inverse of :func:`body_mass_frame` (read from the CSV)."""
+    bm = pd.read_csv(path)
+    return {str(r.body): BodyMass(str(r.body), float(r.mass_kg), (r.com_x_m, r.com_y_m, r.com_z_m),
+                                  (r.ixx_kg_m2, r.iyy_kg_m2, r.izz_kg_m2, r.ixy_kg_m2, r.ixz_kg_m2, r.iyz_kg_m2),
+                                  str(r.source))
+            for r in bm.itertuples()}

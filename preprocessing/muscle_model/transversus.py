@@ -33,8 +33,6 @@ from preprocessing.muscle_model.auxiliary_bodies import AuxiliaryBody
 from preprocessing.core.errors import LSSInputError
 from preprocessing.muscles.muscle_set import Fascicle, PathPoint, Quantity
 
-PROJECT_ROOT = Path(__file__).resolve().parents[2]
-TA_CSV = PROJECT_ROOT / "data" / "transversus_abdominis.csv"
 BAND_M = 0.002
 
 
@@ -53,7 +51,7 @@ class TAParameter:
         return float(self.value)
 
 
-def load_ta_parameters(path: str | Path = TA_CSV) -> dict[str, TAParameter]:
+def load_ta_parameters(path: str | Path) -> dict[str, TAParameter]:
     path = Path(path)
     try:
         fh = path.open(newline="", encoding="utf-8")

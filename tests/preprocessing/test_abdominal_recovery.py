@@ -126,14 +126,14 @@ def test_flexion_trajectory_recovered_theta2_not_identifiable(noise_free):
 @pytest.mark.slow
 def test_full_stage_recovery_with_noise(tmp_path):
     """The whole stage (five optimisations) on the default 1 mm noise cohort."""
-    from analysis.stages.abdominal import StageConfig, run_fit, run_reference, run_synthetic
+    from analysis.stages.abdominal import StageConfig, run_abdominal_fit, run_abdominal_reference_curves, run_synthetic_mocap
 
     cfg = StageConfig.from_mapping({})
-    run_synthetic(tmp_path / "c3d", tmp_path / "manifest.json", cfg)
-    run_reference(tmp_path / "c3d", tmp_path / "s.csv", tmp_path / "r.csv", tmp_path / "p.json", cfg)
+    run_synthetic_mocap(tmp_path / "c3d", tmp_path / "manifest.json", cfg)
+    run_abdominal_reference_curves(tmp_path / "c3d", tmp_path / "s.csv", tmp_path / "r.csv", tmp_path / "p.json", cfg)
     outs = {"coefficients": tmp_path / "fit.json", "recovery": tmp_path / "rec.csv", "profiles_png": tmp_path / "pr.png",
             "figures": {d: tmp_path / f"{d}.png" for d in ("flexion", "extension", "lateral_bending", "axial_rotation")}}
-    res = run_fit(tmp_path / "r.csv", tmp_path / "s.csv", tmp_path / "p.json", tmp_path / "manifest.json", outs, cfg)
+    res = run_abdominal_fit(tmp_path / "r.csv", tmp_path / "s.csv", tmp_path / "p.json", tmp_path / "manifest.json", outs, cfg)
     assert res["objective_mm"] <= res["objective_at_true_mm"]
     assert max(res["marker_rms_fit_vs_true_mm"].values()) < 1.5
     assert {"theta2_flex_p1", "theta2_ext_p1"} <= set(res["not_identifiable"])

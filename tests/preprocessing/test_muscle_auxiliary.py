@@ -11,8 +11,8 @@ from preprocessing.muscle_model.thorax_substitute import (ThoraxTransform, fit_t
 
 
 @pytest.fixture(scope="module")
-def aux():
-    return load_auxiliary_bodies()
+def aux(auxiliary_bodies):
+    return auxiliary_bodies
 
 
 def test_table1_values(aux):
@@ -64,9 +64,9 @@ def test_pose_and_implicit_surface(aux):
             assert b.polyline_penetration(np.array([far, far + [1, 0, 0]])) == 0.0
 
 
-def test_bad_table_names_line(tmp_path):
+def test_bad_table_names_line(tmp_path, data_dir):
     p = tmp_path / "aux.csv"
-    text = (load_auxiliary_bodies().source and open(load_auxiliary_bodies().source).read())
+    text = (data_dir / "auxiliary_bodies.csv").read_text()
     lines = text.splitlines()
     lines[2] = lines[2].replace("cylinder", "cone", 1)
     p.write_text("\n".join(lines) + "\n")

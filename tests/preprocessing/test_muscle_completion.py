@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from preprocessing.muscle_model import completion as mc
-from preprocessing.muscle_model.auxiliary_bodies import load_auxiliary_bodies
+from preprocessing.muscle_model.groups import table2_comparison, wrapped_counts
 from preprocessing.muscles.muscle_set import Fascicle, MuscleSet, PathPoint, WrapRef
-from preprocessing.muscle_model.transversus import (TAOrigin, build_transversus, iliac_crest_points, load_ta_parameters,
-                                       plate_insertions, transverse_process_tip)
+from preprocessing.muscle_model.transversus import (TAOrigin, build_transversus, iliac_crest_points, plate_insertions,
+                                                    transverse_process_tip)
 
 TABLE2 = {"QL": 18, "PM": 11, "MF": 25, "IT": 8, "IL": 4, "LT": 21, "LL": 5, "RA": 1, "IO": 6, "EO": 6, "LD": 14}
 
@@ -98,10 +98,10 @@ def test_load_transforms_layouts(tmp_path):
         mc.load_transforms(p)
 
 
-def test_transversus_synthetic_geometry():
-    aux = load_auxiliary_bodies()
+def test_transversus_synthetic_geometry(auxiliary_bodies, ta_parameters):
+    aux = auxiliary_bodies
     plate = aux["abdominal_plate"]
-    params = load_ta_parameters()
+    params = ta_parameters
     ins = plate_insertions(plate, 10, "R")
     assert np.all(ins[:, 1] < 0) and np.all(np.diff(ins[:, 2]) < 0)
     np.testing.assert_allclose(plate.to_local(ins)[:, 0], 0, atol=1e-12)   # on the plate mid-plane margin
@@ -151,9 +151,10 @@ def _bbox_transforms(cg, vg):
 
 
 @pytest.fixture(scope="module")
-def built(christophy_geometry, vhp_geometry):
+def built(christophy_geometry, vhp_geometry, reference_skeleton, auxiliary_bodies, ta_parameters):
     T = _bbox_transforms(christophy_geometry, vhp_geometry)
-    return mc.build_completed_model(christophy_geometry, vhp_geometry, T, include_ta=True), T
+    return mc.build_completed_model(christophy_geometry, vhp_geometry, T, reference_skeleton, auxiliary_bodies,
+                                    ta_parameters, include_ta=True), T
 
 
 def test_real_counts_symmetry_lengths(built):
@@ -188,17 +189,17 @@ def test_real_thorax_substitute_matches_spec(built):
 
 def test_real_wraps_and_table2(built):
     (full, *_), _ = built
-    w = mc.wrapped_counts(full, "R")
+    w = wrapped_counts(full, "R")
     assert w["LD"][1] == 14 and w["LT"][1] == 5                     # thoracic counts = Table 2
     assert w["IL"][0] == 4 and w["LL"][0] == 1                      # lumbar counts that match Table 2
     assert w["IT"][0] == 2 and w["LT"][0] == 1                      # reference data (Table 2: 7, 2) – documented
     assert w["TA"] == (0, 0)
-    assert mc.wrapped_counts(full, "L") == w
-    rows = {r["group"]: r for r in mc.table2_comparison(full)}
+    assert wrapped_counts(full, "L") == w
+    rows = {r["group"]: r for r in table2_comparison(full)}
     assert all(r["fascicles"] == r["table2_fascicles"] for r in rows.values())
 
 
-def test_real_ta_geometry(built):
+def test_real_ta_geometry(built, auxiliary_bodies):
     (full, _, _, extras), _ = built
     ta = full.select(group="TA", side="R")
     assert len(ta) == 10
@@ -208,22 +209,23 @@ def test_real_ta_geometry(built):
         P = f.positions_m
         assert np.all(P[:, 1] < 0), f.name
         assert f.points[-1].body == "abdominal_plate"
-    aux = load_auxiliary_bodies()
+    aux = auxiliary_bodies
     for f in ta:                                                   # insertion on the plate margin
         loc = aux["abdominal_plate"].to_local(f.positions_m[-1:])[0]
         assert abs(loc[0]) < 1e-12
 
 
-def test_real_without_ta(christophy_geometry, vhp_geometry, built):
+def test_real_without_ta(christophy_geometry, vhp_geometry, built, reference_skeleton, auxiliary_bodies):
     _, T = built
-    full, *_ = mc.build_completed_model(christophy_geometry, vhp_geometry, T, include_ta=False)
+    full, *_ = mc.build_completed_model(christophy_geometry, vhp_geometry, T, reference_skeleton, auxiliary_bodies,
+                                        None, include_ta=False)
     assert full.count_by_side() == {"R": 119, "L": 119}
     assert full.count_by_group("R") == TABLE2
     assert mc.symmetry_error_m(full) <= 1e-9
 
 
-def test_plate_correspondence():
-    plate = load_auxiliary_bodies()["abdominal_plate"]
+def test_plate_correspondence(auxiliary_bodies):
+    plate = auxiliary_bodies["abdominal_plate"]
     c, a = np.array([-0.008, 0.0, 1.091]), np.array([0.01, 0.05, 0.08])
     f = mc.plate_correspondence(c, a, plate)
     np.testing.assert_allclose(f(c[None])[0], plate.translation_m, atol=1e-12)
@@ -234,9 +236,9 @@ def test_plate_correspondence():
     assert np.isclose(plate.implicit(f(p[None]))[0], 1.0)
 
 
-def test_real_abdomen_points_on_plate(built):
+def test_real_abdomen_points_on_plate(built, auxiliary_bodies):
     (full, *_), _ = built
-    plate = load_auxiliary_bodies()["abdominal_plate"]
+    plate = auxiliary_bodies["abdominal_plate"]
     pts = np.array([p.position_m for f in full.select(side="R") if f.group in ("EO", "IO")
                     for p in f.points if p.body == "abdominal_plate"])
     assert len(pts) == 7                                            # EO1-EO4, IO1-IO3 (spec §4.4)
@@ -246,12 +248,12 @@ def test_real_abdomen_points_on_plate(built):
     assert np.all(np.abs(plate.to_local(pts)[:, 1:]) < 1.1 * plate.semi_axes_m[1:])
 
 
-def test_rectus_redirected_over_plate(built):
+def test_rectus_redirected_over_plate(built, auxiliary_bodies):
     (full, *_), _ = built
-    plate = load_auxiliary_bodies()["abdominal_plate"]
+    plate = auxiliary_bodies["abdominal_plate"]
     for name in ("rect_abd_r", "rect_abd_l"):
         ra = full[name]
         assert ra.n_points == 3 and ra.points[1].body == "abdominal_plate" and ra.points[1].kind == "via"
         assert np.isclose(plate.implicit(ra.positions_m[1:2])[0], 1.0)           # on the plate surface
         assert plate.to_local(ra.positions_m[1:2])[0, 0] > 0                     # anterior side
-    assert mc.wrapped_counts(full)["RA"] == (0, 0)
+    assert wrapped_counts(full)["RA"] == (0, 0)

@@ -10,13 +10,14 @@ import jsonschema
 import numpy as np
 import pytest
 
+from analysis.figures import muscles as mfig
+from analysis.stages import muscle_model as stage
 from preprocessing.muscle_model import completion as mc
+from preprocessing.muscle_model.groups import TABLE2_COUNTS
 from preprocessing.muscle_model import musculotendon as mt
 from preprocessing.muscle_model import muscle_table as tb
 from preprocessing.muscle_model import osim_export as ox
-from preprocessing.muscle_model.auxiliary_bodies import load_auxiliary_bodies
 from preprocessing.muscles.muscle_set import Fascicle, MuscleSet, PathPoint, Quantity, WrapRef
-from preprocessing.muscles.reference_skeleton import load_reference_bodies
 
 sys.path.insert(0, str(Path(__file__).parent))
 from test_muscle_completion import _bbox_transforms  # noqa: E402
@@ -33,7 +34,8 @@ def test_eq1_and_lengths_synthetic():
                raw={"pcsa": Quantity(0.5, "cm2")})
     ms = MuscleSet((f, ta), "target")
     s = mt.MusculotendonSettings(specific_tension_N_per_cm2=100.0, reference_specific_tension_N_per_cm2=46.0,
-                                 body_mass_kg=90.0, reference_body_mass_kg={"christophy_2012": 75.0})
+                                 optimal_sarcomere_length_um=2.8, body_mass_kg=90.0,
+                                 reference_body_mass_kg={"christophy_2012": 75.0})
     p = {q.fascicle: q for q in mt.compute_parameters(ms, {"X_r": 0.25}, s, {"MF": 2.27e-6, "TA": 2.83e-6})}
     x = p["X_r"]
     assert np.isclose(x.pcsa_m2, 1e-4)                              # 46 N / 46 N/cm² = 1 cm²
@@ -49,26 +51,35 @@ def test_eq1_and_lengths_synthetic():
         mt.compute_parameters(bad, {"Y_r": 0.1}, s, {"MF": 2.27e-6})
 
 
-def test_settings_and_data_tables():
-    s = mt.settings_from_config({"specific_tension_N_per_cm2": 73, "body_mass_kg": None})
-    assert s.specific_tension_N_per_cm2 == 73 and s.mass_ratio("christophy_2012")[0] == 1.0
-    sarc = mt.load_sarcomere_lengths()
-    assert set(sarc) == set(mc.TABLE2_COUNTS) and all(1.5e-6 < v < 3.5e-6 for v in sarc.values())
-    masses = mt.load_body_masses()
+def test_settings_and_data_tables(data_dir):
+    masses = mt.load_body_masses(data_dir / "body_masses.csv")
     assert set(masses) == {"visible_human_male", "christophy_2012", "bayoglu_2017"}
     assert all(m is None and "not sourced" in src for m, src in masses.values())
+    s = mt.MusculotendonSettings.from_mapping({"specific_tension_N_per_cm2": 73, "body_mass_kg": None})
+    assert s.specific_tension_N_per_cm2 == 73 and s.optimal_sarcomere_length_um == 2.8   # schema default
+    s = s.with_body_masses(masses)
+    assert s.mass_ratio("christophy_2012")[0] == 1.0
+    # the config overrides the (empty) table
+    s2 = mt.MusculotendonSettings.from_mapping({"body_mass_kg": 80.0, "reference_body_mass_kg": {
+        "christophy_2012": 64.0}}).with_body_masses(masses)
+    assert s2.mass_ratio("christophy_2012")[0] == 1.25 and s2.mass_ratio("bayoglu_2017")[0] == 1.0
+    sarc = mt.load_sarcomere_lengths(data_dir / "muscle_sarcomere_lengths.csv")
+    assert set(sarc) == set(TABLE2_COUNTS) and all(1.5e-6 < v < 3.5e-6 for v in sarc.values())
 
 
 @pytest.fixture(scope="module")
-def model(christophy_geometry, vhp_geometry, tmp_path_factory):
+def model(christophy_geometry, vhp_geometry, tmp_path_factory, data_dir, reference_skeleton, auxiliary_bodies,
+          ta_parameters):
     T = _bbox_transforms(christophy_geometry, vhp_geometry)
-    full, thorax, lref, extras = mc.build_completed_model(christophy_geometry, vhp_geometry, T)
-    params = mt.compute_parameters(full, lref, mt.MusculotendonSettings(), mt.load_sarcomere_lengths())
+    full, thorax, lref, extras = mc.build_completed_model(christophy_geometry, vhp_geometry, T, reference_skeleton,
+                                                          auxiliary_bodies, ta_parameters)
+    params = mt.compute_parameters(full, lref, mt.MusculotendonSettings.from_mapping({}),
+                                   mt.load_sarcomere_lengths(data_dir / "muscle_sarcomere_lengths.csv"))
     d = tmp_path_factory.mktemp("mm")
     tb.write_muscle_table(full, params, d / "muscle_table.csv", d / "muscle_table.schema.json")
     masses = ox.body_masses_for_export({n: b.mesh for n, b in extras["target_bones"].items()},
-                                       load_reference_bodies(), extras["com_by_body"]["thorax"])
-    ox.write_osim(d / "lss_muscles.osim", full, params, load_auxiliary_bodies(), masses)
+                                       reference_skeleton, extras["com_by_body"]["thorax"])
+    ox.write_osim(d / "lss_muscles.osim", full, params, auxiliary_bodies, masses)
     return full, params, d
 
 
@@ -110,7 +121,7 @@ def test_table_roundtrip_and_schema(model):
     assert mc.symmetry_error_m(back) <= 1e-9
 
 
-def test_osim_structure(model):
+def test_osim_structure(model, auxiliary_bodies):
     full, params, d = model
     root = ET.parse(d / "lss_muscles.osim").getroot()
     assert root.tag == "OpenSimDocument"
@@ -135,26 +146,26 @@ def test_osim_structure(model):
         for pp in m.findall("./GeometryPath/PathPointSet/objects/PathPoint"):
             assert pp.find("socket_parent_frame").text.removeprefix("/bodyset/") in names
     # the left thoracic ellipsoid is exported with Table 1's pose
-    aux = load_auxiliary_bodies()
+    aux = auxiliary_bodies
     we = next(w for w in root.iter("WrapEllipsoid") if w.get("name") == "thoracic_wrap_l")
     from scipy.spatial.transform import Rotation
     R = Rotation.from_euler("XYZ", [float(x) for x in we.find("xyz_body_rotation").text.split()]).as_matrix()
     np.testing.assert_allclose(R, aux["thoracic_wrap_l"].rotation, atol=1e-12)
 
 
-def test_qa_frames(model, tmp_path):
+def test_qa_frames(model, tmp_path, auxiliary_bodies):
     full, params, d = model
-    aux = load_auxiliary_bodies()
+    aux = auxiliary_bodies
     summ = tb.group_summary_frame(full, params)
     assert len(summ) == 24 and (summ["fascicles"] == summ["table2_fascicles"]).all()
     wc = tb.wrap_contact_frame(full, aux)
     assert len(wc) == sum(len(f.wrap) for f in full) and wc["inside_fraction"].between(0, 1).all()
-    tb.plot_figure1(full.select(side="R"), aux, tmp_path / "fig.png")
-    tb.plot_group_summary(summ, tmp_path / "sum.png")
+    mfig.plot_figure1(full.select(side="R"), aux, tmp_path / "fig.png")
+    mfig.plot_group_summary(summ, tmp_path / "sum.png")
     assert (tmp_path / "fig.png").stat().st_size > 10000 and (tmp_path / "sum.png").stat().st_size > 5000
 
 
-def test_stage_functions_end_to_end(resources, christophy_geometry, vhp_geometry, tmp_path):
+def test_stage_functions_end_to_end(resources, christophy_geometry, vhp_geometry, tmp_path, data_dir):
     """The four stage entry points chained on files, as the Snakemake rules call them."""
     import pandas as pd
 
@@ -168,34 +179,40 @@ def test_stage_functions_end_to_end(resources, christophy_geometry, vhp_geometry
                                         "thorax_mesh": "thorax.obj", "thorax_transform": "thorax.json",
                                         "body_masses": "masses.csv", "report": "report.json"}.items()}
     record = resources / "reference_data.json"
-    full = mc.run_completion(record, tmp_path / "registered_points.csv", tmp_path / "transforms.json", out,
-                             {"include_ta": False})
+    data = {"reference_bodies": data_dir / "christophy_reference_bodies.csv",
+            "auxiliary": data_dir / "auxiliary_bodies.csv", "transversus": data_dir / "transversus_abdominis.csv"}
+    no_ta = mc.CompletionOptions.from_mapping({"include_ta": False})
+    full = stage.run_muscle_completion(record, tmp_path / "registered_points.csv", tmp_path / "transforms.json", None,
+                                       data, out, no_ta)
     np.testing.assert_allclose(full["Ps_L1_VB_r"].points[0].position_m, [0.01, -0.02, 0.19])
     rep = json.loads(out["report"].read_text())
     assert rep["fascicles"] == {"R": 119, "L": 119} and rep["symmetry_error_m"] <= 1e-9
     tab = {k: tmp_path / v for k, v in {"table": "t.csv", "schema": "t.json", "summary": "s.csv"}.items()}
-    params = mt.run_musculotendon(out["muscles"], out["reference_lengths"], tab,
-                                  {"include_ta": False, "specific_tension_N_per_cm2": 46})
+    params = stage.run_musculotendon_parameters(
+        out["muscles"], out["reference_lengths"],
+        {"sarcomere": data_dir / "muscle_sarcomere_lengths.csv", "body_masses": data_dir / "body_masses.csv"}, tab,
+        mt.MusculotendonSettings.from_mapping({"specific_tension_N_per_cm2": 46}))
     assert len(params) == 238
     s = pd.read_csv(tab["summary"])
     assert len(s) == 22 and (s["fascicles"] == s["table2_fascicles"]).all()
-    ox.run_osim_export(tab["table"], out["body_masses"], tmp_path / "m.osim")
+    stage.run_osim_export(tab["table"], out["body_masses"], data["auxiliary"], tmp_path / "m.osim")
     root = ET.parse(tmp_path / "m.osim").getroot()
     assert len(root.findall("./Model/ForceSet/objects/Millard2012EquilibriumMuscle")) == 238
     figs = {"figure1": tmp_path / "f1.png", "summary_plot": tmp_path / "f2.png", "wrap_contact": tmp_path / "w.csv"}
-    tb.run_figures(tab["table"], record, out["thorax_mesh"], figs)
+    stage.run_muscle_figures(tab["table"], record, out["thorax_mesh"], data["auxiliary"], figs,
+                             stage.FigureOptions.from_mapping({}))
     assert all(p.stat().st_size > 0 for p in figs.values())
     bad = tmp_path / "bad.csv"
     reg.drop(columns=["x_m"]).to_csv(bad, index=False)
     with pytest.raises(LSSInputError, match="bad.csv"):
-        mc.run_completion(record, bad, tmp_path / "transforms.json", out, {"include_ta": False})
+        stage.run_muscle_completion(record, bad, tmp_path / "transforms.json", None, data, out, no_ta)
 
 
-def test_export_masses_match_passive_model(christophy_geometry, vhp_geometry):
+def test_export_masses_match_passive_model(christophy_geometry, vhp_geometry, reference_skeleton):
     """L1 and S1 mass properties = passive_model.md §1.3 (density 1500 kg/m³, divergence theorem)."""
     from preprocessing.registration.bones import target_bone
     meshes = {n: target_bone(vhp_geometry, n).mesh for n in ox.MESH_MASS_BODIES}
-    m = ox.body_masses_for_export(meshes, load_reference_bodies(), np.zeros(3))
+    m = ox.body_masses_for_export(meshes, reference_skeleton, np.zeros(3))
     assert abs(m["L1"].mass_kg - 0.10316) < 2e-5 and abs(m["sacrum"].mass_kg - 0.36692) < 2e-5
     np.testing.assert_allclose(m["L1"].com_m, [-0.01549, -0.00001, 0.17981], atol=2e-5)
     np.testing.assert_allclose(np.array(m["L1"].inertia_kg_m2)[[0, 1, 2, 4]] * 1e6, [30.61, 46.16, 47.23, -9.50],

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import csv
 import hashlib
+import os
 import shutil
 from pathlib import Path
 
@@ -33,13 +34,10 @@ def _mini_manifest(tmp_path: Path, files: dict[str, bytes], corrupt: str | None 
     return manifest, mirror
 
 
-def test_manifest_lists_every_mirrored_file_with_its_checksum():
-    entries = rd.read_manifest()
+def test_manifest_pins_both_upstream_revisions(data_dir):
+    entries = rd.read_manifest(data_dir / "reference_manifest.csv")
     assert len(entries) == 338
-    mirror_manifest = Path(__file__).resolve().parents[2] / "shared" / "reference-data" / "MANIFEST.sha256"
-    if mirror_manifest.is_file():
-        pinned = {ln.split()[1][2:]: ln.split()[0] for ln in mirror_manifest.read_text().splitlines()}
-        assert {e.path: e.sha256 for e in entries} == pinned
+    assert len({e.path for e in entries}) == len(entries), "one row per file"
     assert not any("Thorax.obj" in e.path for e in entries), "the pipeline must never depend on Thorax.obj"
     assert {e.commit for e in entries} == {"bb81cb1f75c2d756a0d1a853954837435d2ebc14",
                                             "be99072efb46cb0e3cbc19ef444efc699343a238"}
@@ -93,6 +91,17 @@ def test_missing_mirror_file_and_missing_mirror_folder(tmp_path):
         rd.obtain(dest=tmp_path / "res", mirror=tmp_path / "nowhere", manifest=manifest, progress=False)
 
 
+def test_offline_mirror_holds_every_manifest_file_with_its_checksum(data_dir):
+    """The mirror named by LSS_REFERENCE_MIRROR (the offline copy CI uses) matches the manifest file by file."""
+    mirror = os.environ.get(rd.MIRROR_ENV)
+    if not mirror:
+        pytest.skip(f"{rd.MIRROR_ENV} not set: no offline mirror to check (the download path is checked by obtain)")
+    for e in rd.read_manifest(data_dir / "reference_manifest.csv"):
+        f = Path(mirror) / e.path
+        assert f.is_file(), f"{e.path} missing from the mirror"
+        assert f.stat().st_size == e.bytes and rd.sha256_of(f) == e.sha256, e.path
+
+
 def test_mirror_taken_from_environment(tmp_path, monkeypatch):
     manifest, mirror = _mini_manifest(tmp_path, {"vhp_lss/a.txt": b"alpha"})
     monkeypatch.setenv(rd.MIRROR_ENV, str(mirror))
@@ -118,6 +127,6 @@ def test_bad_manifest_line_is_named(tmp_path, field, value, expected):
     assert "line 3" in str(exc.value) and expected in str(exc.value) and str(manifest) in str(exc.value)
 
 
-def test_resources_fixture_matches_manifest(resources):
-    for e in rd.read_manifest()[::25]:
+def test_resources_fixture_matches_manifest(resources, data_dir):
+    for e in rd.read_manifest(data_dir / "reference_manifest.csv")[::25]:
         assert rd.sha256_of(resources / e.path) == e.sha256

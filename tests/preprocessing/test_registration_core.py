@@ -220,11 +220,11 @@ def stages(tmp_path_factory, resources):
     record = resources / "reference_data.json"
     lm = {"reference": out / "landmarks_reference.csv", "target": out / "landmarks_target.csv"}
     st.run_landmarks(record, lm, cfg)
-    st.run_repeatability(record, lm, out / "rep.csv", cfg, progress=False)
+    st.run_landmark_repeatability(record, lm, out / "rep.csv", cfg, progress=False)
     files = {"transforms": out / "transforms.json", "residuals": out / "res.csv",
              "landmark_residuals": out / "lres.csv", "affine_points": out / "aff.csv", "plots": out / "plots"}
-    st.run_affine(record, lm, out / "rep.csv", files, cfg)
-    st.run_projection(record, files["affine_points"], {"registered_points": out / "registered_points.csv",
+    st.run_affine_registration(record, lm, out / "rep.csv", ROOT / "data" / "christophy_reference_bodies.csv", files, cfg)
+    st.run_surface_projection(record, files["affine_points"], {"registered_points": out / "registered_points.csv",
                                                       "projection_distances": out / "proj.csv"}, cfg)
     return out, cfg
 

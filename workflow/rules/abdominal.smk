@@ -1,20 +1,21 @@
-# Abdominal-plate kinematics from motion capture (issue 5; methods section 2.4, Table 3, Eq. 2).
+# Abdominal-plate kinematics from motion capture (Remus et al. 2023 section 2.4, Table 3, Eq. 2).
 # Package code: preprocessing/mocap/ (C3D I/O, synthetic cohort, DTW, polynomial fits, pattern search,
-# AP fit), preprocessing/mocap/chain.py (AP chain), sim/bodies/lumbar_wrap.py (lumbar wrapping chain).
+# AP fit), preprocessing/mocap/chain.py (AP chain), sim/bodies/lumbar_wrap.py (lumbar wrapping chain);
+# stage functions: analysis/stages/abdominal.py.
 # Files, columns and units: docs/abdominal.md. Default input: the SYNTHETIC cohort (labelled so in
 # every file name below and in the files' metadata).
 
 from pathlib import Path
 
 ABD_DIR = "results/abdominal"
-ABD_CFG = config.get("abdominal", {}) or {}
-ABD_INPUT = ABD_CFG.get("input", "synthetic")
+ABD_CFG = config["abdominal"]
+ABD_INPUT = ABD_CFG["input"]
 ABD_SYNTHETIC = ABD_INPUT == "synthetic"
 ABD_COHORT = "synthetic" if ABD_SYNTHETIC else "measured"
 ABD_MOVEMENTS = ["flexion_extension", "lateral_bending", "axial_rotation"]
 ABD_DIRECTIONS = ["flexion", "extension", "lateral_bending", "axial_rotation"]
 ABD_SYN_DIR = f"{ABD_DIR}/synthetic_mocap"
-ABD_SUBJECTS = [f"SYN{k + 1:02d}" for k in range(int(ABD_CFG.get("n_subjects", 4)))]
+ABD_SUBJECTS = [f"SYN{k + 1:02d}" for k in range(int(ABD_CFG["n_subjects"]))]
 ABD_MOCAP_DIR = ABD_SYN_DIR if ABD_SYNTHETIC else ABD_INPUT
 ABD_MANIFEST = f"{ABD_SYN_DIR}/manifest.json"
 ABD_C3D = (expand(f"{ABD_SYN_DIR}/{{subject}}_{{movement}}.c3d", subject=ABD_SUBJECTS, movement=ABD_MOVEMENTS)
@@ -30,6 +31,10 @@ rule synthetic_mocap:
         cfg=ABD_CFG,
     log:
         "logs/abdominal/synthetic_mocap.log",
+    benchmark:
+        "benchmarks/synthetic_mocap.tsv"
+    resources:
+        mem_mb=500,
     conda:
         "../envs/lss-hybrid.yaml"
     script:
@@ -48,6 +53,10 @@ rule abdominal_reference_curves:
         cfg=ABD_CFG,
     log:
         "logs/abdominal/abdominal_reference_curves.log",
+    benchmark:
+        "benchmarks/abdominal_reference_curves.tsv"
+    resources:
+        mem_mb=500,
     conda:
         "../envs/lss-hybrid.yaml"
     script:
@@ -70,6 +79,10 @@ rule abdominal_fit:
         directions=ABD_DIRECTIONS,
     log:
         "logs/abdominal/abdominal_fit.log",
+    benchmark:
+        "benchmarks/abdominal_fit.tsv"
+    resources:
+        mem_mb=500,
     conda:
         "../envs/lss-hybrid.yaml"
     script:

@@ -4,7 +4,7 @@
 
 rule reference_data:
     input:
-        manifest="data/reference_manifest.csv",
+        manifest=DATA["manifest"],
     output:
         record=REFERENCE_RECORD,
     params:
@@ -13,6 +13,8 @@ rule reference_data:
         "logs/reference_data.log",
     benchmark:
         "benchmarks/reference_data.tsv"
+    resources:
+        mem_mb=100,
     conda:
         "../envs/lss-hybrid.yaml"
     script:

@@ -4,10 +4,15 @@
 rule skeleton_views:
     input:
         record=REFERENCE_RECORD,
+        reference_bodies=DATA["reference_bodies"],
     output:
         png="results/inventory/skeleton_views.png",
     log:
         "logs/skeleton_views.log",
+    benchmark:
+        "benchmarks/skeleton_views.tsv"
+    resources:
+        mem_mb=500,
     conda:
         "../envs/lss-hybrid.yaml"
     script:

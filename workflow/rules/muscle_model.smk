@@ -1,12 +1,13 @@
-# Muscle model completion, issue 4 stages 5-8: completion (mirrored left side, sacral points,
-# substitute thorax, abdomen, transversus abdominis), auxiliary bodies, musculotendon parameters,
+# Muscle model: completion (mirrored left side, sacral points, substitute thorax, abdomen,
+# transversus abdominis), auxiliary bodies, musculotendon parameters (Remus et al. 2023 Eq. 1),
 # outputs (muscle table + schema, OpenSim model, QA figures). Package code:
-# preprocessing/muscle_model/completion.py, transversus.py, thorax_substitute.py, auxiliary_bodies.py,
-# musculotendon.py, muscle_table.py, osim_export.py; files and columns in docs/muscle_model.md.
-# The aggregate rule `registration` (all issue-4 outputs) is defined here.
+# preprocessing/muscle_model/completion.py, groups.py, transversus.py, thorax_substitute.py,
+# auxiliary_bodies.py, musculotendon.py, muscle_table.py, osim_export.py; stage functions:
+# analysis/stages/muscle_model.py; files and columns in docs/muscle_model.md.
+# The aggregate rule `registration` (registration and muscle model outputs) is defined here.
 
 MM_DIR = "results/registration"
-MM_CFG = config.get("muscle_model", {})
+MM_CFG = config["muscle_model"]
 
 
 rule muscle_completion:
@@ -16,8 +17,9 @@ rule muscle_completion:
         transforms=f"{MM_DIR}/transforms.json",
         landmarks_reference=f"{MM_DIR}/landmarks_reference.csv",
         landmarks_target=f"{MM_DIR}/landmarks_target.csv",
-        auxiliary="data/auxiliary_bodies.csv",
-        transversus="data/transversus_abdominis.csv",
+        reference_bodies=DATA["reference_bodies"],
+        auxiliary=DATA["auxiliary"],
+        transversus=DATA["transversus"],
     output:
         muscles=f"{MM_DIR}/completed_muscles.csv",
         reference_lengths=f"{MM_DIR}/reference_musculotendon_lengths.csv",
@@ -29,6 +31,10 @@ rule muscle_completion:
         cfg=MM_CFG,
     log:
         "logs/registration/muscle_completion.log",
+    benchmark:
+        "benchmarks/muscle_completion.tsv"
+    resources:
+        mem_mb=500,
     conda:
         "../envs/lss-hybrid.yaml"
     script:
@@ -39,8 +45,8 @@ rule musculotendon_parameters:
     input:
         muscles=f"{MM_DIR}/completed_muscles.csv",
         reference_lengths=f"{MM_DIR}/reference_musculotendon_lengths.csv",
-        sarcomere="data/muscle_sarcomere_lengths.csv",
-        body_masses="data/body_masses.csv",
+        sarcomere=DATA["sarcomere"],
+        body_masses=DATA["body_masses"],
     output:
         table=f"{MM_DIR}/muscle_table.csv",
         schema=f"{MM_DIR}/muscle_table.schema.json",
@@ -49,6 +55,10 @@ rule musculotendon_parameters:
         cfg=MM_CFG,
     log:
         "logs/registration/musculotendon_parameters.log",
+    benchmark:
+        "benchmarks/musculotendon_parameters.tsv"
+    resources:
+        mem_mb=500,
     conda:
         "../envs/lss-hybrid.yaml"
     script:
@@ -59,11 +69,15 @@ rule osim_export:
     input:
         table=f"{MM_DIR}/muscle_table.csv",
         body_masses=f"{MM_DIR}/body_mass_properties.csv",
-        auxiliary="data/auxiliary_bodies.csv",
+        auxiliary=DATA["auxiliary"],
     output:
         osim=f"{MM_DIR}/lss_muscles.osim",
     log:
         "logs/registration/osim_export.log",
+    benchmark:
+        "benchmarks/osim_export.tsv"
+    resources:
+        mem_mb=500,
     conda:
         "../envs/lss-hybrid.yaml"
     script:
@@ -75,15 +89,19 @@ rule muscle_figures:
         table=f"{MM_DIR}/muscle_table.csv",
         record=REFERENCE_RECORD,
         thorax_mesh=f"{MM_DIR}/thorax_substitute.obj",
-        auxiliary="data/auxiliary_bodies.csv",
+        auxiliary=DATA["auxiliary"],
     output:
         figure1=f"{MM_DIR}/figures/muscles_figure1_views.png",
         summary_plot=f"{MM_DIR}/figures/muscle_group_summary.png",
         wrap_contact=f"{MM_DIR}/wrap_contact.csv",
     params:
-        seed=MM_CFG.get("figure_seed", 0),
+        cfg=MM_CFG,
     log:
         "logs/registration/muscle_figures.log",
+    benchmark:
+        "benchmarks/muscle_figures.tsv"
+    resources:
+        mem_mb=500,
     conda:
         "../envs/lss-hybrid.yaml"
     script:

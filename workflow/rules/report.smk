@@ -4,7 +4,9 @@
 rule report:
     input:
         unpack(report_stage_inputs),
-        invivo="data/invivo_reference.csv",
+        invivo=DATA["invivo"],
+        # the report lists the unsourced entries of every project data table
+        data_tables=sorted(str(p) for p in (PROJECT / "data").glob("*.csv")),
     output:
         pdf=config["report"]["output"],
     params:
@@ -13,6 +15,10 @@ rule report:
         config=config,
     log:
         "logs/report.log",
+    benchmark:
+        "benchmarks/report.tsv"
+    resources:
+        mem_mb=500,
     conda:
         "../envs/lss-hybrid.yaml"
     script:

@@ -5,9 +5,13 @@ from pathlib import Path
 sys.path.insert(0, str(Path(snakemake.scriptdir)))  # noqa: F821
 import _logging  # noqa: E402
 
-from preprocessing.muscle_model.completion import run_completion  # noqa: E402
+from analysis.stages.muscle_model import run_muscle_completion  # noqa: E402
+from preprocessing.muscle_model.completion import CompletionOptions  # noqa: E402
 
 _logging.setup(snakemake)  # noqa: F821
-run_completion(snakemake.input.record, snakemake.input.registered_points, snakemake.input.transforms,  # noqa: F821
-               dict(snakemake.output), snakemake.params.cfg,  # noqa: F821
-               {"reference": snakemake.input.landmarks_reference, "target": snakemake.input.landmarks_target})  # noqa: F821
+inp = snakemake.input  # noqa: F821
+run_muscle_completion(inp.record, inp.registered_points, inp.transforms,
+                      {"reference": inp.landmarks_reference, "target": inp.landmarks_target},
+                      {"reference_bodies": inp.reference_bodies, "auxiliary": inp.auxiliary,
+                       "transversus": inp.transversus},
+                      dict(snakemake.output), CompletionOptions.from_mapping(snakemake.params.cfg))  # noqa: F821

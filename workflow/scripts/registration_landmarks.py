@@ -5,10 +5,10 @@ from pathlib import Path
 sys.path.insert(0, str(Path(snakemake.scriptdir)))  # noqa: F821
 import _logging  # noqa: E402
 
-from preprocessing.registration.affine import RegistrationConfig  # noqa: E402
 from analysis.stages.registration import run_landmarks  # noqa: E402
+from preprocessing.registration.affine import RegistrationConfig  # noqa: E402
 
-log = _logging.setup(snakemake)  # noqa: F821
+_logging.setup(snakemake)  # noqa: F821
 run_landmarks(snakemake.input.record,  # noqa: F821
               {"reference": snakemake.output.reference, "target": snakemake.output.target},  # noqa: F821
               RegistrationConfig.from_mapping(snakemake.params.cfg))  # noqa: F821
