@@ -1,13 +1,15 @@
 # Two set-up-and-go targets for a fresh machine (see README):
 #   make report  -> creates .venv, installs, runs the whole pipeline to reports/validation_report.pdf
 #   make test    -> creates .venv, installs, runs the default test suite
+# and `make test-config`: the whole pipeline on the small test configuration, outputs under .test/.
+# pytest exit code 5 (no test collected, e.g. all deselected) is not a failure.
 PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 CORES  ?= 2
 
-.PHONY: report test test-slow lint dryrun bench clean-venv
+.PHONY: report test test-slow test-config lint dryrun bench clean-venv
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -19,10 +21,13 @@ report: $(STAMP)
 	$(BIN)/snakemake --cores $(CORES) --printshellcmds all
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q || [ $$? -eq 5 ]
 
 test-slow: $(STAMP)
-	$(BIN)/python -m pytest -q -m slow
+	$(BIN)/python -m pytest -q -m slow || [ $$? -eq 5 ]
+
+test-config: $(STAMP)
+	$(BIN)/snakemake --snakefile Snakefile --directory .test --configfile .test/config.yaml --cores $(CORES) all
 
 lint: $(STAMP)
 	$(BIN)/snakemake --lint

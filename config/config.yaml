@@ -37,13 +37,13 @@ registration:
   decimation_cell_fraction_of_edge: 1.0
   repeatability_threshold_m: 0.004    # exclude landmarks above this RMS (either skeleton, L/R pairs)
   projection_flag_threshold_m: 0.010
-  pelvis_points_on_sacrum: true       # spec §0.6
+  pelvis_points_on_sacrum: true       # MF pelvis points that lie on the sacrum use the sacrum transform
   landmark_dir: data/landmarks
   models: {L1: affine, L2: affine, L3: affine, L4: affine, L5: affine, sacrum: similarity, pelvis: affine,
            humerus_r: similarity, humerus_l: similarity}
 
 muscle_model:
-  # Issue 4 stages 5-8 (docs/muscle_model.md; schema workflow/schemas/muscle_model.schema.yaml).
+  # Completion, musculotendon parameters and outputs (docs/muscle_model.md; schema workflow/schemas/muscle_model.schema.yaml).
   include_ta: true                          # false: the w/oTA model (119 fascicles per side)
   specific_tension_N_per_cm2: 100           # K; the calibration stage chooses it (methods §2.7: 46, 73, 100)
   reference_specific_tension_N_per_cm2: 46  # behind the reference max_force values (PCSA = max_force / 46)

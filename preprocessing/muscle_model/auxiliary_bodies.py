@@ -7,7 +7,7 @@ wrapping cylinder and the left/right thoracic wrapping ellipsoids. Facts live in
 * target axes: x anterior, y left, z superior (m);
 * ellipsoid ``semi_axes_m`` along the body's local x, y, z;
 * cylinder axis = local z (OpenSim ``WrapCylinder`` / ArtiSynth ``RigidCylinder`` convention), with
-  ``radius_m`` and ``length_m``; for wrapping the cylinder is infinite (controller spec §12.6);
+  ``radius_m`` and ``length_m``; for wrapping the cylinder is infinite (ArtiSynth ``RigidCylinder``);
 * rotation: body-fixed (intrinsic) Euler angles in ``rotation_order`` (default ``XYZ``, i.e.
   R = Rx(a)·Ry(b)·Rz(c)), the convention of an OpenSim ``orientation`` property. The paper states
   only "NMSBuilder convention"; rows 1 and 2 have a single non-zero angle, so only rows 3–4 depend

@@ -1,30 +1,31 @@
-"""Completion of the registered muscle set (issue 4, stage 5): target-frame right side → full model.
+"""Completion of the registered muscle set: target-frame right side → full model.
 
 Steps (each recorded in ``Fascicle.corrections`` / ``MuscleSet.notes``):
 
 1. **Assemble the right side in the target frame** (:func:`assemble_right_side`). Points on the
    registered bones (L1–L5, sacrum, pelvis, humeri) come from the registration stage
    (``registered_points.csv``; a missing point is mapped with that bone's 4×4 of ``transforms.json``).
-   Thorax points are mapped with the substitute-thorax transform (spec §4.2,
+   Thorax points are mapped with the substitute-thorax transform (
    :mod:`preprocessing.muscle_model.thorax_substitute`). Abdomen points (EO1–EO4, IO1–IO3) are attached to the
    abdominal plate (the paper: "EO, IO and TA attach to AP_IAP"): the REF abdomen is a plate with
    the same lateral and vertical semi-axes as Table 1's plate, so each point keeps its normalised
-   plate coordinates (:func:`plate_correspondence`; spec §4.4's mean(pelvis, thorax) transform is
+   plate coordinates (:func:`plate_correspondence`; the mean of the pelvis and thorax transforms is
    the fallback when no plate is given).
-2. **Sacral points labelled pelvis** (spec §0.6): the pelvis points of ``MF_m3t.1/.2/.3``,
+2. **Sacral points labelled pelvis** (``ChristophyMuscle.txt``: 23–41 mm from the REF pelvis mesh,
+   0.3–7 mm from the REF sacrum mesh): the pelvis points of ``MF_m3t.1/.2/.3``,
    ``MF_m4t.2/.3`` and ``MF_m5.laminar`` lie on the sacrum; they are re-assigned to the sacrum and
    mapped with the sacrum transform.
 3. **Wrap references → Table 1 surfaces**: ``Chest_r/l`` → ``thoracic_wrap_r/l``; ``Cylinder`` and
    ``Cylinder2`` → ``lumbar_wrap`` (the paper kept only one lumbar wrapping body, discussion notes).
    ``LD_R12_r`` has no wrap in the file while ``LD_R12_l`` has ``Chest_l`` and Table 2 lists all 14
-   LD fascicles as thoracic-wrapped: the wrap is added to the right one (spec §0.5).
+   LD fascicles as thoracic-wrapped: the wrap is added to the right one (data defect of ``ChristophyMuscle.txt``).
 4. **Rectus abdominis** is redirected over the abdominal plate by a via point (discussion notes,
    :func:`redirect_rectus_over_plate`); **transversus abdominis** (optional,
    :mod:`preprocessing.muscle_model.transversus`) is appended to the right side.
 5. **Left side = mirror image of the right** about the target sagittal plane y = 0 (exact negation of
    y, so the sides are symmetric to round-off), with ``humerus_r`` ↔ ``humerus_l`` and
    ``thoracic_wrap_r`` ↔ ``thoracic_wrap_l``. The reference file's own left side is not used (its
-   defects, spec §0.5, disappear with it).
+   defects, e.g. ``rect_abd_r``/``rect_abd_l`` on the wrong sides, disappear with it).
 """
 from __future__ import annotations
 
@@ -50,7 +51,7 @@ from preprocessing.muscles.reference_skeleton import (ReferenceSkeleton, muscles
                                                       muscles_to_tgt_axes, ref_to_tgt)
 from preprocessing.registration.bones import load_obj, reference_bone, target_bone
 
-#: fascicles (base names) whose ``pelvis`` points lie on the sacrum (spec §0.6)
+#: fascicles (base names) whose ``pelvis`` points lie on the sacrum (measured on ChristophyMuscle.txt and the REF meshes)
 PELVIS_POINTS_ON_SACRUM: tuple[str, ...] = ("MF_m3t.1", "MF_m3t.2", "MF_m3t.3", "MF_m4t.2", "MF_m4t.3",
                                             "MF_m5.laminar")
 #: reference wrap object → project wrap surface (Table 1 names, data/auxiliary_bodies.csv)
@@ -122,7 +123,7 @@ def load_transforms(path: str | Path) -> dict[str, np.ndarray]:
 
 
 def mean_transform(*matrices: np.ndarray) -> np.ndarray:
-    """Element-wise mean of 4×4 affine matrices (spec §4.4 'average of the pelvis and torso transforms')."""
+    """Element-wise mean of 4×4 affine matrices (the average of the pelvis and torso transforms)."""
     return np.mean([np.asarray(m, float) for m in matrices], axis=0)
 
 
@@ -148,7 +149,7 @@ def registered_lookup(table, source: str | Path | None = None) -> dict[tuple[str
 def plate_correspondence(ref_centre_m: np.ndarray, ref_semi_axes_m: np.ndarray, plate) -> Transform:
     """Map points of the REF abdomen plate onto the target abdominal plate at equal normalised coordinates.
 
-    The REF ``Abdomen`` body is a half-ellipsoid plate (spec §4.4, §5) with centre ``ref_centre_m`` and
+    The REF ``Abdomen`` body is a half-ellipsoid plate (ArtiSynth ``LumbarSpineBaseDemo.addAbdomen``) with centre ``ref_centre_m`` and
     semi-axes ``ref_semi_axes_m`` (both REF world in TGT axes, unrotated at the default pose); Table 1's
     plate has the same lateral and vertical semi-axes (0.05, 0.08 m). A point with normalised plate
     coordinates u = (p − c_ref)/a_ref is placed at ``plate.to_world(u · a_tgt)``.
@@ -174,7 +175,7 @@ def assemble_right_side(reference_tgt_axes: MuscleSet, transforms: Mapping[str, 
     if "pelvis" not in transforms:
         raise LSSInputError(None, "no pelvis transform", expected="transforms for " + ", ".join(REGISTERED_BODIES))
     abdomen_how = "the plate correspondence (normalised REF plate coordinates)" if abdomen is not None else \
-        "mean(pelvis, thorax) transforms (spec §4.4)"
+        "mean(pelvis, thorax) transforms"
     if abdomen is None:
         abdomen = affine(mean_transform(transforms["pelvis"], _as_matrix(thorax)))
     lookup = registered_lookup(registered, registered_source) if registered is not None else {}
@@ -198,7 +199,7 @@ def assemble_right_side(reference_tgt_axes: MuscleSet, transforms: Mapping[str, 
                     n_from_transform += 1
                     how = "mapped with the sacrum transform"
                 notes.append(f"{f.name} point {i}: labelled pelvis but lies on the sacrum; {how} and attached "
-                             "to the sacrum (spec §0.6)")
+                             "to the sacrum (23-41 mm from the REF pelvis mesh, 0.3-7 mm from the REF sacrum mesh)")
             elif body == "thorax":
                 new = thorax(pos[None])[0]
             elif body == "abdomen":
@@ -220,7 +221,7 @@ def assemble_right_side(reference_tgt_axes: MuscleSet, transforms: Mapping[str, 
         if base == "LD_R12" and not wrap:
             wrap = (WrapRef("thoracic_wrap_r", -1, -1),)
             notes.append("LD_R12_r: no wrap in the file while LD_R12_l has Chest_l and Table 2 counts 14 "
-                         "thoracic-wrapped LD fascicles; thoracic_wrap_r added (spec §0.5)")
+                         "thoracic-wrapped LD fascicles; thoracic_wrap_r added (data defect of ChristophyMuscle.txt)")
         out.append(replace(f, points=tuple(pts), wrap=wrap, corrections=tuple(notes)))
     note = (f"right side assembled in the target frame: {n_from_table} points from registered_points.csv, "
             f"{n_from_transform} mapped with bone transforms, thorax by the substitute-thorax transform, abdomen "
@@ -343,7 +344,7 @@ def build_completed_model(christophy_geometry: str | Path, vhp_geometry: str | P
     ref = read_christophy_muscles(cg / "ChristophyMuscle.txt")
     tgtax = muscles_to_tgt_axes(muscles_to_reference_world(ref, sk))
     if "L1" not in transforms:
-        raise LSSInputError(None, "no L1 transform", expected="an L1 entry in transforms.json (spec §4.2 step 2)")
+        raise LSSInputError(None, "no L1 transform", expected="an L1 entry in transforms.json (the substitute thorax is fitted to L1)")
     tgt_bones = {n: target_bone(vg, n) for n in ("L1", "L2", "L3", "L4", "L5", "sacrum", "pelvis", "humerus_r",
                                                   "humerus_l")}
     if landmarks is not None:
@@ -372,7 +373,7 @@ def build_completed_model(christophy_geometry: str | Path, vhp_geometry: str | P
         params = ta_parameters
         rib = load_obj(cg / "ribcage_s.obj")
         comps = rib.split(only_watertight=False)
-        cart = max(comps, key=lambda c: len(c.vertices))     # sternum + costal cartilages (spec §3.1)
+        cart = max(comps, key=lambda c: len(c.vertices))     # sternum + costal cartilages (largest component of ribcage_s.obj)
         cart_v = thorax.apply(ref_to_tgt(sk["thorax"].mesh_to_world(cart.vertices)))
         tps = {lv: transverse_process_tip(tgt_bones[lv].mesh.vertices, "R") for lv in ("L1", "L2", "L3")}
         pelvis_v = tgt_bones["pelvis"].mesh.vertices

@@ -12,7 +12,7 @@ Per fascicle:
   geometry: the length ratio is 1 (stated in the table). Where a body mass is not sourced
   (``None``), the mass ratio is 1 and the table says so;
 * neutral fibre length ``l_f = fibreRatio · l^MT`` (fiberRatio = literature fascicle/MT-length ratio,
-  spec §1.3); optimal fibre length ``l_opt = l_f · 2.8 µm / sarcomere length`` (sarcomere length
+  the ``fiberRatio`` keyword of ``ChristophyMuscle.txt``); optimal fibre length ``l_opt = l_f · 2.8 µm / sarcomere length`` (sarcomere length
   2.8 µm assumed optimal, methods §2.3; measured sarcomere lengths per group,
   ``data/muscle_sarcomere_lengths.csv``);
 * tendon slack length = tendon length at the neutral pose: ``l_ts = l^MT − l_f · cos(pennation)``.

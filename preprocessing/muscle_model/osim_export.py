@@ -156,7 +156,7 @@ def write_osim(path: str | Path, *args, **kwargs) -> None:
         tree.write(tmp, encoding="UTF-8", xml_declaration=True)
 
 
-#: bone density of the target vertebrae and sacrum (passive_model.md §1.3, LSSBase.java B:2105–2111)
+#: bone density of the target vertebrae and sacrum (``hybrid_LSS_model/.../passiveComponents_PlosOne/LSSBase.java`` lines 2105–2111)
 BONE_DENSITY_KG_M3 = 1500.0
 MESH_MASS_BODIES = ("L1", "L2", "L3", "L4", "L5", "sacrum")
 
@@ -165,7 +165,7 @@ def body_masses_for_export(target_meshes: Mapping, skeleton, thorax_com_m: np.nd
     """Mass properties for the export (target axes, about the COM).
 
     * L1–L5, sacrum: closed target meshes with bone density 1500 kg/m³, as the passive model
-      (passive_model.md §1.3); full inertia tensor from the mesh (``trimesh``).
+      (``LSSBase.java``); full inertia tensor from the mesh (``trimesh``).
     * thorax: **placeholder** — mass and principal inertia of the REF torso (reference subject,
       axes converted), COM = REF torso COM through the substitute-thorax transform, set to y = 0
       (the 8-DOF fit has a 1.2° axial rotation from the asymmetric REF humeral heads); the paper's
@@ -183,13 +183,13 @@ def body_masses_for_export(target_meshes: Mapping, skeleton, thorax_com_m: np.nd
         out[name] = BodyMass(name, float(m.mass), tuple(map(float, m.center_mass)),
                              (float(I[0, 0]), float(I[1, 1]), float(I[2, 2]), float(I[0, 1]), float(I[0, 2]),
                               float(I[1, 2])),
-                             "target mesh, density 1500 kg/m3 (passive_model.md §1.3)")
+                             "target mesh, density 1500 kg/m3 (LSSBase.java, as the passive model)")
     th = skeleton["thorax"]
     J = th.inertia_diag_tgt()
     com = np.asarray(thorax_com_m, float) * [1.0, 0.0, 1.0]   # the model is symmetric (methods §2.1): y = 0
     out["thorax"] = BodyMass("thorax", float(th.mass_kg), tuple(map(float, com)),
                              (*map(float, J), 0.0, 0.0, 0.0),
-                             "placeholder: REF torso mass/inertia (reference subject, reference_model.md §2.2); "
+                             "placeholder: REF torso mass/inertia (reference subject, ArtiSynth LumbarSpineBaseDemo.makeThorax); "
                              "COM through the substitute-thorax transform, projected on y = 0")
     return out
 

@@ -1,6 +1,6 @@
-"""Substitute target thorax (reference_model.md §4.2): the REF ribcage + T1–T12 mapped onto the target.
+"""Substitute target thorax: the REF ribcage + T1–T12 mapped onto the target.
 
-The target (Visible Human) model has no thorax mesh (``Thorax.obj`` is absent, spec §0.8). The
+The target (Visible Human) model has no thorax mesh (``Thorax.obj`` is not among the pinned files of ``data/reference_manifest.csv``). The
 recipe of §4.2 is followed:
 
 1. REF torso geometry in REF world, rotated into target axes (done by the caller with
@@ -15,7 +15,7 @@ recipe of §4.2 is followed:
    (antero-posterior scale tied to the lateral scale) is fitted by weighted least squares.
 4. It is applied to the ribcage/thoracic meshes and to every ``torso`` muscle point.
 
-Expected (spec §4.2): s_h ≈ 1.14, s_v ≈ 1.17, rotation of a few degrees.
+Measured on the real data (docs/muscle_model.md): s_h ≈ 1.14, s_v ≈ 1.17, rotation of a few degrees.
 """
 from __future__ import annotations
 
@@ -25,9 +25,9 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
-#: Weight of each humeral-head pair relative to one L1 landmark (spec §4.2 step 2).
+#: Weight of each humeral-head pair relative to one L1 landmark (modelling choice, docs/muscle_model.md).
 HH_WEIGHT = 3.0
-#: Number of landmarks in L1 recipe A (spec §3.3); total weight given to the L1 correspondences.
+#: Number of landmarks in L1 recipe A (:mod:`preprocessing.registration.landmarks`); total weight given to the L1 correspondences.
 L1_RECIPE_A_COUNT = 13
 
 
@@ -109,7 +109,7 @@ def sphere_fit(points: np.ndarray) -> tuple[np.ndarray, float]:
 
 
 def humeral_head_centre(vertices: np.ndarray, window_m: float = 0.035, rounds: int = 5) -> tuple[np.ndarray, float]:
-    """HH recipe of spec §3.2: iterative sphere fit to the vertices within ``window_m`` of the top (max z)."""
+    """HH recipe of :mod:`preprocessing.registration.landmarks`: iterative sphere fit to the vertices within ``window_m`` of the top (max z)."""
     V = np.asarray(vertices, float)
     P = V[V[:, 2] > V[:, 2].max() - window_m]
     c, r = sphere_fit(P)
@@ -124,7 +124,7 @@ def humeral_head_centre(vertices: np.ndarray, window_m: float = 0.035, rounds: i
 
 def thorax_correspondences(ref_l1_vertices: np.ndarray, l1_affine: np.ndarray, ref_hh: dict[str, np.ndarray],
                            tgt_hh: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
-    """Build (src, dst, weights, n_l1) for :func:`fit_thorax_transform` (spec §4.2 step 2).
+    """Build (src, dst, weights, n_l1) for :func:`fit_thorax_transform` (L1 recipe-A landmarks + humeral heads).
 
     ``ref_l1_vertices`` are REF L1 mesh vertices in target axes (REF world), ``l1_affine`` the 4×4
     REF→target L1 transform of the registration stage; ``ref_hh``/``tgt_hh`` map ``"R"``/``"L"`` to
@@ -142,7 +142,7 @@ def thorax_correspondences(ref_l1_vertices: np.ndarray, l1_affine: np.ndarray, r
     return src, dst, w, len(V)
 
 
-#: L1 landmark codes of recipe A (reference_model.md §3.3)
+#: L1 landmark codes of recipe A (preprocessing.registration.landmarks)
 RECIPE_A_CODES = ("VB_c", "VB_sup", "VB_inf", "VB_ant", "VB_post", "LAM", "SP_tip", "TP_L", "TP_R", "SAP_L",
                   "SAP_R", "IAP_L", "IAP_R")
 
@@ -177,7 +177,7 @@ def correspondences_from_landmarks(ref_table, tgt_table) -> tuple[np.ndarray, np
 
 
 def fit_substitute_thorax_landmarks(ref_table, tgt_table) -> ThoraxTransform:
-    """Spec §4.2 fit from the registration stage's landmark tables."""
+    """The substitute-thorax fit from the registration stage's landmark tables."""
     src, dst, w, n, o = correspondences_from_landmarks(ref_table, tgt_table)
     return _fit_and_score(src, dst, w, n, o)
 

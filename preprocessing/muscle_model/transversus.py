@@ -77,7 +77,7 @@ def load_ta_parameters(path: str | Path) -> dict[str, TAParameter]:
 # --- origin geometry (right side: y < 0) -------------------------------------------------------
 
 def transverse_process_tip(vertices: np.ndarray, side: str = "R") -> np.ndarray:
-    """Centroid of the vertices within 2 mm of the lateral extreme (spec §3.2 TP recipe)."""
+    """Centroid of the vertices within 2 mm of the lateral extreme (the TP recipe of :mod:`preprocessing.registration.landmarks`)."""
     V = np.asarray(vertices, float)
     s = -1.0 if side == "R" else 1.0
     y = s * V[:, 1]
@@ -89,7 +89,7 @@ def iliac_crest_points(pelvis_vertices: np.ndarray, fractions: Sequence[float], 
     """Points on the crest of one ilium at arc-length fractions measured from its anterior end.
 
     The crest is traced as the highest vertex per ``bin_m`` band in x among the upper lateral vertices
-    (z above the mean, |y| > 0.3 half-width, spec §3.2 pelvis recipe); fraction 0 = anterior end
+    (z above the mean, |y| > 0.3 half-width, as the pelvis recipe of :mod:`preprocessing.registration.landmarks`); fraction 0 = anterior end
     (ASIS region), 1 = posterior end.
     """
     V = np.asarray(pelvis_vertices, float)
@@ -114,7 +114,7 @@ def costal_margin_points(cartilage_vertices: np.ndarray, n: int, side: str = "R"
     """``n`` points on the inferior border of the costal-cartilage component of one side.
 
     Lateral positions are spread evenly from ``inner_fraction`` of the lateral extent to the lateral
-    end (the lowest costal-margin point, spec §3.2); at each, the lowest vertex within ``band_m``.
+    end (the lowest costal-margin point); at each, the lowest vertex within ``band_m``.
     """
     V = np.asarray(cartilage_vertices, float)
     s = -1.0 if side == "R" else 1.0

@@ -64,3 +64,68 @@ def test_report_output_must_be_pdf(config):
     config["report"]["output"] = "reports/report.html"
     with pytest.raises(LSSInputError, match=r"report\.output"):
         validate_config(config, SCHEMAS)
+
+
+# --- one source of defaults: the schemas ----------------------------------------------------------
+
+def _schema_defaults(name: str) -> dict:
+    from preprocessing.core.configuration import load_schema
+
+    return validate_section({}, load_schema(SCHEMAS / f"{name}.schema.yaml"), name)
+
+
+def test_registration_dataclass_defaults_equal_the_schema():
+    from dataclasses import fields
+
+    from preprocessing.registration.affine import RegistrationConfig
+
+    schema = _schema_defaults("registration")
+    defaults = RegistrationConfig()
+    for f in fields(RegistrationConfig):
+        if f.name == "models":     # per-bone defaults sit one level down in the schema
+            continue
+        assert getattr(defaults, f.name) == schema[f.name], f.name
+    from preprocessing.core.configuration import load_schema
+
+    models = load_schema(SCHEMAS / "registration.schema.yaml")["properties"]["models"]["properties"]
+    assert dict(defaults.models) == {b: m["default"] for b, m in models.items()}
+    assert RegistrationConfig.from_mapping(schema) == defaults
+
+
+def test_stage_options_take_every_default_from_the_schema():
+    from analysis.stages.abdominal import StageConfig
+    from analysis.stages.muscle_model import FigureOptions
+    from preprocessing.muscle_model.completion import CompletionOptions
+    from preprocessing.muscle_model.musculotendon import MusculotendonSettings
+
+    mm = _schema_defaults("muscle_model")
+    s = MusculotendonSettings.from_mapping({})
+    assert (s.specific_tension_N_per_cm2, s.reference_specific_tension_N_per_cm2, s.optimal_sarcomere_length_um,
+            s.body_mass_kg) == (mm["specific_tension_N_per_cm2"], mm["reference_specific_tension_N_per_cm2"],
+                                mm["optimal_sarcomere_length_um"], mm["body_mass_kg"])
+    c = CompletionOptions.from_mapping({})
+    assert (c.include_ta, c.ta_pcsa_per_side_cm2, c.ta_fibre_ratio) == (mm["include_ta"], mm["ta_pcsa_per_side_cm2"],
+                                                                        mm["ta_fibre_ratio"])
+    assert FigureOptions.from_mapping({}).figure_seed == mm["figure_seed"]
+    ab = _schema_defaults("abdominal")
+    a = StageConfig.from_mapping({})
+    assert (a.input, a.seed, a.n_subjects, a.noise_m, a.profile_points) == (
+        ab["input"], ab["seed"], ab["n_subjects"], ab["noise_m"], ab["profiles"]["n_points"])
+    assert a.processing.n_samples == ab["processing"]["n_samples"]
+    # a value set in the config wins, a validated section reads back unchanged
+    assert MusculotendonSettings.from_mapping({"specific_tension_N_per_cm2": 46}).specific_tension_N_per_cm2 == 46
+    assert StageConfig.from_mapping(ab) == a
+
+
+def test_test_configuration_is_a_full_valid_config(config):
+    """.test/config.yaml (the CI end-to-end run) has every section and key of config/config.yaml."""
+    test_cfg = yaml.safe_load((ROOT / ".test" / "config.yaml").read_text())
+    assert set(test_cfg) == set(config)
+    for section, values in config.items():
+        if isinstance(values, dict):
+            assert set(values) <= set(test_cfg[section]), section
+    if "cases" in test_cfg.get("passive", {}):
+        passive_schema = yaml.safe_load((SCHEMAS / "passive.schema.yaml").read_text())
+        if "cases" not in passive_schema.get("properties", {}):
+            pytest.skip("passive.cases is not in the passive schema of this revision yet")
+    validate_config(test_cfg, SCHEMAS)

@@ -50,7 +50,7 @@ def test_assemble_mirror_synthetic():
     right = mc.assemble_right_side(ref, T, thorax)
     assert right.frame == "target" and right.names == ("MF_m3t.1_r", "LD_R12_r", "IL_L2_r", "EO2_r")
     mf = right["MF_m3t.1_r"]
-    assert mf.bodies == ("sacrum", "L3")                                 # spec §0.6
+    assert mf.bodies == ("sacrum", "L3")                                 # labelled pelvis, lies on the sacrum (ChristophyMuscle.txt)
     np.testing.assert_allclose(mf.points[0].position_m, [0.1, -0.02, -0.05])   # sacrum transform used
     ld = right["LD_R12_r"]
     assert ld.wrap == (WrapRef("thoracic_wrap_r", -1, -1),)               # Table 2: 14 LD thoracic
@@ -179,7 +179,7 @@ def test_real_counts_symmetry_lengths(built):
 
 def test_real_thorax_substitute_matches_spec(built):
     (_, thorax, _, extras), _ = built
-    # reference_model.md §4.2: s_h 1.139, s_v 1.166, rotation ≈ (0.1, -1.9, 1.2) deg, HH ≈ 2 mm
+    # trial fit with the recipe-A landmarks: s_h 1.139, s_v 1.166, rotation ≈ (0.1, -1.9, 1.2) deg, HH ≈ 2 mm
     assert abs(thorax.s_h - 1.139) < 0.02 and abs(thorax.s_v - 1.166) < 0.02
     assert np.all(np.abs(thorax.rotation_deg - [0.1, -1.9, 1.2]) < 1.0)
     assert max(thorax.residual_hh_m) < 0.005
@@ -241,7 +241,7 @@ def test_real_abdomen_points_on_plate(built, auxiliary_bodies):
     plate = auxiliary_bodies["abdominal_plate"]
     pts = np.array([p.position_m for f in full.select(side="R") if f.group in ("EO", "IO")
                     for p in f.points if p.body == "abdominal_plate"])
-    assert len(pts) == 7                                            # EO1-EO4, IO1-IO3 (spec §4.4)
+    assert len(pts) == 7                                            # EO1-EO4, IO1-IO3 (REF Abdomen points)
     # REF points lie within a few mm of the 10 mm thin REF plate (normalised radius 0.95-1.43, front half);
     # the correspondence keeps the normalised coordinates
     assert np.all(plate.implicit(pts) < 1.5) and np.all(plate.to_local(pts)[:, 0] > 0)

@@ -209,7 +209,7 @@ def test_stage_functions_end_to_end(resources, christophy_geometry, vhp_geometry
 
 
 def test_export_masses_match_passive_model(christophy_geometry, vhp_geometry, reference_skeleton):
-    """L1 and S1 mass properties = passive_model.md §1.3 (density 1500 kg/m³, divergence theorem)."""
+    """L1 and S1 mass properties as the passive model (LSSBase.java: density 1500 kg/m³; divergence theorem)."""
     from preprocessing.registration.bones import target_bone
     meshes = {n: target_bone(vhp_geometry, n).mesh for n in ox.MESH_MASS_BODIES}
     m = ox.body_masses_for_export(meshes, reference_skeleton, np.zeros(3))

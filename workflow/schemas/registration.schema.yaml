@@ -56,7 +56,7 @@ properties:
   pelvis_points_on_sacrum:
     type: boolean
     default: true
-    description: points labelled pelvis that are closer to the REF sacrum than to the REF pelvis use the sacrum transform (spec section 0.6)
+    description: points labelled pelvis that are closer to the REF sacrum than to the REF pelvis use the sacrum transform (MF_m3t.1-3, MF_m4t.2-3, MF_m5.laminar of ChristophyMuscle.txt)
   landmark_dir:
     type: string
     default: data/landmarks

@@ -1,0 +1,81 @@
+# lss-hybrid small test configuration: the whole pipeline end to end with reduced sizes, run by .ci/run:
+#   snakemake --snakefile Snakefile --directory .test --configfile .test/config.yaml --cores 2 all
+# Outputs land under .test/ (results/, resources/, logs/, benchmarks/, reports/), never in results/.
+# A full configuration (every section), validated like config/config.yaml; reduced sizes are marked "test:".
+
+reference_data:
+  # Folder laid out like data/reference_manifest.csv (an offline mirror). null: use the
+  # LSS_REFERENCE_MIRROR environment variable if set, otherwise download the pinned upstream files.
+  mirror: null
+
+passive:
+  # Passive hybrid FE-MB L1-S1 model (issue 3; docs/passive.md; schema workflow/schemas/passive.schema.yaml).
+  moment_Nm: 7.5                        # ROM pure moments on L1
+  follower_N: 500.0                     # follower load of the FL_ cases
+  combined_modes: true                  # combined-mode ROM cases (unverified assignment)
+  cases: [pure_flexion]                 # test: one ROM case
+  output_steps: 1                       # test: one recorded moment increment
+  load_steps: 1                         # Newton load steps per increment (auto cut-back)
+  tol_force_N: 1.0e-3                   # residual max-norm (moments / 0.01 m)
+  max_iterations: 25
+  min_step: 0.03125                     # give up (converged = false) below this load increment
+  refactor_ratio: 0.2                   # modified Newton: refactorise if the residual falls by less
+  contact_stiffness_Pa_per_m: 1.0e+11   # facet penalty per area
+  facet_variant: v2_extruded            # v2_extruded | v1_legacy
+  sdf_spacing_m: 0.25e-3
+  sdf_margin_m: 5.0e-3                  # SDF grid = contact nodes' box + margin
+  sdf_cache_dir: results/passive/sdf_cache
+  compression_force_N: 1000.0           # isolated L4/5 IDP check
+  benchmark_steps: 2                    # test (schema minimum)
+  workers: 2                            # ROM cases in parallel processes
+
+registration:
+  # Landmark repeatability, per-bone REF -> TGT transforms and surface projection (docs/registration.md).
+  seed: 20231223
+  n_perturbations: 1                  # test: one run per perturbation kind (repose, jitter, decimate)
+  repose_rotation_deg: 2.0
+  repose_translation_m: 0.002
+  jitter_fraction_of_edge: 0.1        # vertex jitter sd / mean edge length
+  decimation_cell_fraction_of_edge: 1.0
+  repeatability_threshold_m: 0.004    # exclude landmarks above this RMS (either skeleton, L/R pairs)
+  projection_flag_threshold_m: 0.010
+  pelvis_points_on_sacrum: true       # MF pelvis points that lie on the sacrum use the sacrum transform
+  landmark_dir: data/landmarks
+  models: {L1: affine, L2: affine, L3: affine, L4: affine, L5: affine, sacrum: similarity, pelvis: affine,
+           humerus_r: similarity, humerus_l: similarity}
+
+muscle_model:
+  # Completion, musculotendon parameters and outputs (docs/muscle_model.md; schema workflow/schemas/muscle_model.schema.yaml).
+  include_ta: true                          # false: the w/oTA model (119 fascicles per side)
+  specific_tension_N_per_cm2: 100           # K; the calibration stage chooses it (methods §2.7: 46, 73, 100)
+  reference_specific_tension_N_per_cm2: 46  # behind the reference max_force values (PCSA = max_force / 46)
+  optimal_sarcomere_length_um: 2.8          # methods §2.3
+  body_mass_kg: null                        # target b of Eq. 1: not sourced (data/body_masses.csv) -> ratio 1
+  reference_body_mass_kg:
+    christophy_2012: null                   # b_ref: not sourced
+    bayoglu_2017: null                      # b_ref (TA): not sourced
+  ta_pcsa_per_side_cm2: null                # null: data/transversus_abdominis.csv (not sourced placeholder)
+  ta_fibre_ratio: null                      # null: data/transversus_abdominis.csv
+  figure_seed: 0
+
+abdominal:
+  # Abdominal-plate kinematics from motion capture (docs/abdominal.md; schema
+  # workflow/schemas/abdominal.schema.yaml holds all keys and defaults).
+  input: synthetic                    # "synthetic" (seeded SYNTHETIC cohort) or a folder with subjects.csv + C3D
+  seed: 20230712
+  n_subjects: 2                       # test
+  noise_m: 0.001                      # synthetic skin-marker noise per coordinate (1 mm)
+  sagittal_sense: thorax              # theta1/theta2 positive about +y (see docs); "literal" = Table 3 axes as read
+  fit:                                # MATLAB patternsearch defaults
+    mesh_tolerance: 1.0e-6
+    step_tolerance: 1.0e-6
+    function_tolerance: 1.0e-6
+    max_iterations_per_variable: 100
+    max_evaluations_per_variable: 2000
+    complete_poll: false
+  profiles:
+    n_points: 11                      # test: objective profile points
+
+report:
+  title: "lss-hybrid validation report (small test configuration)"
+  output: reports/validation_report.pdf
