@@ -70,8 +70,8 @@ abdominal:
     mesh_tolerance: 1.0e-6
     step_tolerance: 1.0e-6
     function_tolerance: 1.0e-6
-    max_iterations_per_variable: 100
-    max_evaluations_per_variable: 2000
+    max_iterations_per_variable: 10   # test: short pattern searches
+    max_evaluations_per_variable: 200  # test
     complete_poll: false
   profiles:
     n_points: 11                      # test: objective profile points

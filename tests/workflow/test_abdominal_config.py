@@ -47,11 +47,11 @@ def test_measured_input_label():
 
 def test_synthetic_files_never_labelled_measured(tmp_path):
     from preprocessing.mocap import synthetic
-    from analysis.stages.abdominal import run_reference
+    from analysis.stages.abdominal import run_abdominal_reference_curves
 
     synthetic.generate_cohort(tmp_path / "c", seed=1, n_subjects=1)
     with pytest.raises(LSSInputError, match="SYNTHETIC"):
-        run_reference(tmp_path / "c", tmp_path / "s.csv", tmp_path / "r.csv", tmp_path / "p.json",
+        run_abdominal_reference_curves(tmp_path / "c", tmp_path / "s.csv", tmp_path / "r.csv", tmp_path / "p.json",
                       StageConfig.from_mapping({"input": str(tmp_path / "c")}))
     assert not (tmp_path / "r.csv").exists()
 
@@ -64,7 +64,7 @@ def test_measured_folder_runs_and_is_labelled_measured(tmp_path):
     from preprocessing.mocap import c3d_io
 
     from preprocessing.mocap import synthetic
-    from analysis.stages.abdominal import run_reference
+    from analysis.stages.abdominal import run_abdominal_reference_curves
 
     src, dst = tmp_path / "src", tmp_path / "dst"
     synthetic.generate_cohort(src, seed=3, n_subjects=2)
@@ -77,7 +77,7 @@ def test_measured_folder_runs_and_is_labelled_measured(tmp_path):
         c3d_io.write_c3d(dst / f.name, r.positions, r.labels, r.rate_hz, subject=r.subject, movement=r.movement,
                          synthetic=False)
     cfg = StageConfig.from_mapping({"input": str(dst)})
-    run_reference(dst, tmp_path / "s.csv", tmp_path / "r.csv", tmp_path / "p.json", cfg)
+    run_abdominal_reference_curves(dst, tmp_path / "s.csv", tmp_path / "r.csv", tmp_path / "p.json", cfg)
     with open(tmp_path / "r.csv") as fh:
         rows = list(csv.DictReader(fh))
     assert {r["cohort"] for r in rows} == {"measured"}

@@ -45,3 +45,21 @@ def test_unknown_config_key_stops_the_workflow(tmp_path):
     res = _snakemake("-n", "--config", "pasive={}")
     assert res.returncode != 0
     assert "unknown key 'pasive'" in (res.stdout + res.stderr)
+
+
+def test_test_configuration_runs_in_its_own_directory(tmp_path):
+    """The CI's small configuration plans the whole pipeline with every output under --directory."""
+    import yaml
+
+    cfg = yaml.safe_load((ROOT / ".test" / "config.yaml").read_text())
+    passive_schema = yaml.safe_load((ROOT / "workflow" / "schemas" / "passive.schema.yaml").read_text())
+    if "cases" not in passive_schema.get("properties", {}):
+        cfg["passive"].pop("cases", None)        # key of the passive schema not merged into this revision yet
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump(cfg))
+    res = _snakemake("all", "-n", "--forceall", "--snakefile", str(ROOT / "Snakefile"), "--directory", str(tmp_path),
+                     "--configfile", str(tmp_path / "config.yaml"))
+    assert res.returncode == 0, res.stderr[-3000:]
+    out = res.stdout
+    assert "results/registration/transforms.json" in out and str(ROOT / "data" / "auxiliary_bodies.csv") in out
+    assert f"{ROOT}/results" not in out
+    assert out.count("rule synthetic_mocap") == 1 and "SYN02_axial_rotation.c3d" in out and "SYN03" not in out

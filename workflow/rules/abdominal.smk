@@ -34,7 +34,7 @@ rule synthetic_mocap:
     benchmark:
         "benchmarks/synthetic_mocap.tsv"
     resources:
-        mem_mb=500,
+        mem_mb=100,
     conda:
         "../envs/lss-hybrid.yaml"
     script:
@@ -56,7 +56,7 @@ rule abdominal_reference_curves:
     benchmark:
         "benchmarks/abdominal_reference_curves.tsv"
     resources:
-        mem_mb=500,
+        mem_mb=200,
     conda:
         "../envs/lss-hybrid.yaml"
     script:
@@ -82,7 +82,7 @@ rule abdominal_fit:
     benchmark:
         "benchmarks/abdominal_fit.tsv"
     resources:
-        mem_mb=500,
+        mem_mb=200,
     conda:
         "../envs/lss-hybrid.yaml"
     script:

@@ -14,7 +14,7 @@ rule reference_data:
     benchmark:
         "benchmarks/reference_data.tsv"
     resources:
-        mem_mb=100,
+        mem_mb=50,
     conda:
         "../envs/lss-hybrid.yaml"
     script:

@@ -12,7 +12,7 @@ rule skeleton_views:
     benchmark:
         "benchmarks/skeleton_views.tsv"
     resources:
-        mem_mb=500,
+        mem_mb=300,
     conda:
         "../envs/lss-hybrid.yaml"
     script:

@@ -17,7 +17,7 @@ rule inventory:
     benchmark:
         "benchmarks/inventory.tsv"
     resources:
-        mem_mb=500,
+        mem_mb=300,
     conda:
         "../envs/lss-hybrid.yaml"
     script:

@@ -34,7 +34,7 @@ rule muscle_completion:
     benchmark:
         "benchmarks/muscle_completion.tsv"
     resources:
-        mem_mb=500,
+        mem_mb=400,
     conda:
         "../envs/lss-hybrid.yaml"
     script:
@@ -58,7 +58,7 @@ rule musculotendon_parameters:
     benchmark:
         "benchmarks/musculotendon_parameters.tsv"
     resources:
-        mem_mb=500,
+        mem_mb=300,
     conda:
         "../envs/lss-hybrid.yaml"
     script:
@@ -77,7 +77,7 @@ rule osim_export:
     benchmark:
         "benchmarks/osim_export.tsv"
     resources:
-        mem_mb=500,
+        mem_mb=300,
     conda:
         "../envs/lss-hybrid.yaml"
     script:
@@ -101,7 +101,7 @@ rule muscle_figures:
     benchmark:
         "benchmarks/muscle_figures.tsv"
     resources:
-        mem_mb=500,
+        mem_mb=300,
     conda:
         "../envs/lss-hybrid.yaml"
     script:

@@ -27,7 +27,7 @@ rule landmarks:
     benchmark:
         "benchmarks/landmarks.tsv"
     resources:
-        mem_mb=500,
+        mem_mb=300,
     conda:
         "../envs/lss-hybrid.yaml"
     script:
@@ -49,7 +49,7 @@ rule landmark_repeatability:
     benchmark:
         "benchmarks/landmark_repeatability.tsv"
     resources:
-        mem_mb=500,
+        mem_mb=400,
     conda:
         "../envs/lss-hybrid.yaml"
     script:
@@ -76,7 +76,7 @@ rule affine_registration:
     benchmark:
         "benchmarks/affine_registration.tsv"
     resources:
-        mem_mb=500,
+        mem_mb=400,
     conda:
         "../envs/lss-hybrid.yaml"
     script:
@@ -97,7 +97,7 @@ rule surface_projection:
     benchmark:
         "benchmarks/surface_projection.tsv"
     resources:
-        mem_mb=500,
+        mem_mb=400,
     conda:
         "../envs/lss-hybrid.yaml"
     script:
