@@ -3,11 +3,14 @@
 The files of the VHP model (SpaceClaim exports) mix CRLF and LF line ends and use three face styles
 (``f v//n`` with one normal per face, ``f v/t/n`` with one normal per vertex, plain ``f v``). The
 reader parses them itself so that every defect is reported with file and line, keeps the stored
-``vn`` normals (the extruded facets of spec §4.3.2 depend on them), and uses trimesh only for the
-topology checks. Optionally coincident vertices are merged (spec §2.8: the auxiliary region meshes
-and the PD meshes are closed only after merging).
+``vn`` normals (the extruded facets of ``LSSBase.java`` in RemusR9/artisynth_lumbosacralSpineModel
+translate the facet surface along them), and uses trimesh only for the topology checks. Optionally
+coincident vertices are merged: the auxiliary region meshes ``RB/auxGeometries/*.obj`` and the PD
+meshes duplicate vertices along patch edges and are closed 2-manifolds only after merging
+(measured on the files).
 
-Coordinates in the files are metres already (spec §1.1); nothing is scaled.
+Coordinates in the files are metres already (``MyImportFunctions.java``: "Import Unit was [mm] NEU
+[m]"); nothing is scaled.
 """
 from __future__ import annotations
 
@@ -23,7 +26,7 @@ log = logging.getLogger(__name__)
 
 #: Keywords accepted (and, except v/vn/vt/f, ignored) in an OBJ file.
 OBJ_KEYWORDS = frozenset({"v", "vn", "vt", "f", "g", "o", "s", "mtllib", "usemtl"})
-#: Default tolerance for merging coincident vertices [m] (spec §2.8).
+#: Default tolerance for merging coincident vertices [m] (the duplicated vertices coincide exactly).
 MERGE_TOL_M = 1e-9
 
 
@@ -166,7 +169,7 @@ def read_obj(path: str | Path, name: str | None = None, merge_tol: float | None 
              allow_polygons: bool = False) -> TriMesh:
     """Read a triangle OBJ file into a :class:`TriMesh`.
 
-    ``merge_tol`` [m]: if given, merge vertices closer than this (spec §2.8 uses 1e-9 m) and drop faces
+    ``merge_tol`` [m]: if given, merge vertices closer than this (the auxiliary meshes use 1e-9 m) and drop faces
     that become degenerate. ``allow_polygons``: fan-triangulate faces with more than 3 corners
     (corner 0, i, i+1; meant for convex polygons such as the quads of the Christophy ``sacrum.obj``);
     by default they are an error (the VHP files are all triangles). Raises :class:`LSSInputError` (file + line) for unknown keywords, wrong

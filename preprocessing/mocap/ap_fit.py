@@ -1,4 +1,4 @@
-"""Fit of the ten Eq. 2 coefficients p_i to the LAL41 reference curves (methods §2.4, last paragraph).
+"""Fit of the ten Eq. 2 coefficients p_i to the LAL41 reference curves (Remus et al. 2023, §2.4, last paragraph).
 
 Objective (paper): the unnormalised modified-DTW distances between each plane coordinate of the
 polynomial reference curve and of the simulated virtual LAL41 trajectory, summed unweighted over

@@ -1,6 +1,6 @@
 """From a validated recording to trimmed, plane-projected LAL41 curves per movement direction.
 
-Steps (methods §2.4, our concrete choices in brackets):
+Steps (Remus et al. 2023, §2.4; our concrete choices in brackets):
 
 1. low-pass filter all markers [4th-order zero-phase Butterworth, ``lowpass_hz`` default 6 Hz];
 2. upright reference = mean marker positions over the first ``standing_s`` seconds;

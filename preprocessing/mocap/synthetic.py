@@ -3,7 +3,7 @@
 A kinematic trunk model writes one C3D per subject and movement:
 
 * the thorax (CS1 triangle) rotates relative to the pelvis about the lumbar centre of rotation of the
-  model's thorax target frame (x = -0.015 m, z = 0.1 m, methods §2.6), trunk-angle convention of
+  model's thorax target frame (x = -0.015 m, z = 0.1 m, Remus et al. 2023, §2.6), trunk-angle convention of
   :func:`preprocessing.mocap.chain.trunk_rotation`; small off-plane coupling (random, ~3 % of the primary
   angle);
 * the pelvis is nearly still: it tilts with 3-8 % of the trunk angle about a point 0.1 m below the

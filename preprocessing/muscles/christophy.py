@@ -1,4 +1,6 @@
-"""Reader for the Christophy 2012 muscle file ``ChristophyMuscle.txt`` (SIMM-style, spec §1.2).
+"""Reader for the Christophy 2012 muscle file ``ChristophyMuscle.txt`` (SIMM-style ``beginmuscle …
+endmuscle`` blocks; Christophy et al. 2012, Biomech Model Mechanobiol 11:19–34, as shipped with the
+ArtiSynth port amir-abdi/artisynth-rl, ``lumbarspine/geometry/``).
 
 The parser is keyword-driven: blank lines and trailing spaces are ignored, every keyword is parsed
 with its unit (pennation degrees → radians at this edge), and any deviation (unknown keyword,
@@ -7,8 +9,8 @@ missing ``endmuscle``, wrong token count, non-numeric value, unknown segment) ra
 
 Output: a :class:`MuscleSet` in frame ``reference_segment`` with project body names
 (``lumbar1`` → ``L1`` ..., see :mod:`preprocessing.muscles.muscle_set`). The group comes from the name
-prefix (spec §1.4). The side comes from the geometry (sign of the REF world z, z = right) and is
-corrected where the file is wrong (spec §0.5):
+prefix (the rule of the ArtiSynth port's ``MuscleParser``). The side comes from the geometry (sign of the REF world z, z = right) and is
+corrected where the file is wrong (defects found by comparing the two sides of the file):
 
 * a fascicle whose geometry lies on the other side *and* whose partner is also mis-sided is
   renamed (``rect_abd_r`` ↔ ``rect_abd_l``);
@@ -52,7 +54,7 @@ SCALAR_KEYWORDS: dict[str, tuple[str, str]] = {
 # keywords that become typed Fascicle fields; the rest go to Fascicle.raw
 _TYPED = {"max_force", "optimal_fiber_length", "tendon_slack_length", "pennation_angle", "fiberRatio"}
 
-# name prefix -> paper Table 2 group (spec §1.4); longest prefix first
+# name prefix -> Remus et al. (2023) Table 2 group (prefixes of ChristophyMuscle.txt); longest prefix first
 GROUP_PREFIXES: tuple[tuple[str, str], ...] = (
     ("LTpT_", "LT"), ("LTpL_", "LL"), ("IL_R", "IT"), ("IL_L", "IL"), ("rect_abd", "RA"),
     ("QL_", "QL"), ("Ps_", "PM"), ("MF_", "MF"), ("IO", "IO"), ("EO", "EO"), ("LD_", "LD"),
@@ -148,7 +150,7 @@ def _parse_blocks(path: Path) -> list[_Block]:
                 raise ln.error(f"muscle {cur.name!r} has no point list", expected="beginpoints ... endpoints")
             missing = [k for k in SCALAR_KEYWORDS if k not in cur.scalars]
             if missing:
-                raise ln.error(f"muscle {cur.name!r} lacks {missing}", expected="all keywords of spec §1.2")
+                raise ln.error(f"muscle {cur.name!r} lacks {missing}", expected="all keywords of a ChristophyMuscle.txt block")
             blocks.append(cur)
             cur, state = None, "outside"
         elif key in SCALAR_KEYWORDS:
@@ -166,7 +168,7 @@ def _parse_blocks(path: Path) -> list[_Block]:
                 cur.scalars[key] = v
         else:
             raise ln.error(f"unknown keyword {key!r} in muscle {cur.name!r}",
-                           expected="a keyword of spec §1.2 (points, groups, wrapobject, parameters, endmuscle)")
+                           expected="a ChristophyMuscle.txt keyword (points, groups, wrapobject, parameters, endmuscle)")
     if cur is not None:
         raise LSSInputError(path, f"end of file inside muscle {cur.name!r} begun on line {cur.line.number}",
                             line=len(lines), expected="'endmuscle'")
@@ -242,13 +244,13 @@ def read_christophy_muscles(path: str | Path, correct_sides: bool = True) -> Mus
             # both mis-sided: the names are swapped
             new_name = base + ("_r" if geo_side[n] == "R" else "_l")
             why = (f"{n}: geometry lies on the {'right' if geo_side[n] == 'R' else 'left'} (REF world z "
-                   f"{world_mean_z(f, tz):+.4f} m); renamed {new_name}, side {geo_side[n]} (spec §0.5)")
+                   f"{world_mean_z(f, tz):+.4f} m); renamed {new_name}, side {geo_side[n]} (name defect of ChristophyMuscle.txt)")
             out[new_name] = replace(f, name=new_name, side=geo_side[n], corrections=f.corrections + (why,))
         elif partner is not None and np.allclose(partner.positions_m, f.positions_m, atol=1e-9, rtol=0) \
                 and partner.bodies == f.bodies:
             why = (f"{n}: block is a copy of {partner_name} (lies on the "
                    f"{'right' if geo_side[n] == 'R' else 'left'}); rebuilt as the mirror image of {partner_name} "
-                   f"(z -> -z, r_humerus <-> l_humerus, Chest_r <-> Chest_l) keeping its own parameters (spec §0.5)")
+                   f"(z -> -z, r_humerus <-> l_humerus, Chest_r <-> Chest_l) keeping its own parameters (copy defect of ChristophyMuscle.txt)")
             mirrored = mirror_fascicle(partner, n, f.side, why)
             out[n] = replace(f, points=mirrored.points, wrap=mirrored.wrap, corrections=mirrored.corrections)
         else:

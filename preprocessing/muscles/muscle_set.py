@@ -27,15 +27,17 @@ Frames (``MuscleSet.frame``)
 ----------------------------
 ``reference_segment``  point coordinates as in ``ChristophyMuscle.txt``: OpenSim segment frame,
                        REF axes (x anterior, y superior, z right).
-``reference_world``    REF world = segment + segment translation (spec §2.3), REF axes.
+``reference_world``    REF world = segment + segment translation (``LumbarSpineBaseDemo.java``
+                       placements of amir-abdi/artisynth-rl), REF axes.
 ``reference_tgt_axes`` REF world rotated into target axes by R (x anterior, y left, z superior),
-                       no registration yet (spec §0.1, §2.6).
+                       no registration yet.
 ``target``             target (Visible Human) world = body-local coordinates, after registration.
 
 Point kinds
 -----------
 ``origin`` is the first point of the path in file order, ``insertion`` the last and ``via``
-every point in between. The file order is kept (spec §1.3: it is *not* consistently caudal first).
+every point in between. The file order is kept (in ``ChristophyMuscle.txt`` it is *not* consistently caudal first: ``Ps_*``
+list the lumbar point first, ``QL_post_*`` the pelvis point).
 
 Groups
 ------
@@ -118,7 +120,8 @@ class PathPoint:
 class WrapRef:
     """A path-wrap reference as in the OpenSim file: wrap object name and point range (-1 -1 = whole path).
 
-    The wrap geometry itself is not in the reference data (spec §5)."""
+    The wrap geometry itself is in neither ``ChristophyMuscle.txt`` nor the ArtiSynth port's Java files;
+    it belongs to the original OpenSim model of Christophy et al. (2012)."""
 
     name: str
     range_i: int

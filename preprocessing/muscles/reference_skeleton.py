@@ -1,13 +1,15 @@
 """Reference (Christophy 2012 / ArtiSynth port) body placements and the REF → TGT axis change.
 
 Facts come from ``data/christophy_reference_bodies.csv`` (one row per muscle-file segment, each
-with a ``source`` citing ``reference_model.md`` §2.2 and the Java file). Rules (spec §2.3):
+with a ``source`` naming the Java file of the ArtiSynth port amir-abdi/artisynth-rl). Rules
+(``LumbarSpineBaseDemo.java``: meshes are scaled in body coordinates, then translated; checked by the
+median distance of the muscle points to their own segment's mesh, 0.3–1.0 mm on the bony segments):
 
 * mesh vertex in REF world: ``w = S_body · v + t_body`` (S = per-axis mesh scale),
 * muscle point in REF world: ``w = p + t_segment`` (no scale: the muscle data is already in the
   scaled space).
 
-Axis change (spec §0.1, §2.6): REF axes (x anterior, y superior, z right) → TGT axes (x anterior,
+Axis change: REF axes (OpenSim) (x anterior, y superior, z right) → TGT axes (x anterior,
 y left, z superior) by the proper rotation ``R = [[1,0,0],[0,0,-1],[0,1,0]]``:
 ``(x, y, z)_tgt = (x, -z, y)_ref``. Diagonal inertias permute as ``(Jxx, Jzz, Jyy)``.
 """
@@ -59,11 +61,11 @@ class ReferenceBody:
     source: str
 
     def mesh_to_world(self, vertices: np.ndarray) -> np.ndarray:
-        """REF mesh vertices (body coordinates) → REF world (spec §2.3)."""
+        """REF mesh vertices (body coordinates) → REF world: ``S · v + t``."""
         return np.asarray(vertices, float) * self.mesh_scale + self.translation_m
 
     def point_to_world(self, points: np.ndarray) -> np.ndarray:
-        """Muscle points (segment frame) → REF world: translation only (spec §0.2, §2.3)."""
+        """Muscle points (segment frame) → REF world: translation only (the points are already scaled)."""
         return np.asarray(points, float) + self.translation_m
 
     def inertia_diag_tgt(self) -> np.ndarray:
@@ -141,22 +143,22 @@ def tgt_to_ref(points: np.ndarray) -> np.ndarray:
 
 
 def inertia_ref_to_tgt(diag: np.ndarray) -> np.ndarray:
-    """Diagonal inertia (Jxx, Jyy, Jzz)_ref → (Jxx, Jzz, Jyy) in TGT axes (spec §2.6)."""
+    """Diagonal inertia (Jxx, Jyy, Jzz)_ref → (Jxx, Jzz, Jyy) in TGT axes."""
     d = np.asarray(diag, float)
     return _ro(np.abs(np.diag(R_REF_TO_TGT @ np.diag(d) @ R_REF_TO_TGT.T)))
 
 
 def muscles_to_reference_world(muscles: MuscleSet, skeleton: ReferenceSkeleton | None = None) -> MuscleSet:
-    """Segment-frame points → REF world (translation per segment, spec §2.3)."""
+    """Segment-frame points → REF world (translation per segment)."""
     if muscles.frame != "reference_segment":
         raise ValueError(f"expected frame reference_segment, got {muscles.frame}")
     sk = skeleton or load_reference_bodies()
     return muscles.transformed(lambda body, xyz: sk[body].point_to_world(xyz), "reference_world",
-                               note="segment -> reference world: p + t_segment (spec §2.3)")
+                               note="segment -> reference world: p + t_segment (LumbarSpineBaseDemo.java placements)")
 
 
 def muscles_to_tgt_axes(muscles: MuscleSet) -> MuscleSet:
-    """REF world → REF world expressed in TGT axes (R of spec §0.1; no registration)."""
+    """REF world → REF world expressed in TGT axes (``R_REF_TO_TGT``; no registration)."""
     if muscles.frame != "reference_world":
         raise ValueError(f"expected frame reference_world, got {muscles.frame}")
     return muscles.transformed(lambda body, xyz: ref_to_tgt(xyz), "reference_tgt_axes",

@@ -1,4 +1,6 @@
-"""Readers for the ANSYS-style FE files of the VHP disc and legacy facet meshes (spec §2.1–§2.5).
+"""Readers for the ANSYS-style FE files of the VHP disc and legacy facet meshes
+(``FE/LSS_20200529/`` of RemusR9/artisynth_lumbosacralSpineModel; format as read by ArtiSynth's
+``AnsysReader`` and ``MyImportFunctions.java``).
 
 * ``.node``  — ``id x y z [ignored …]``, ids 1-based, not necessarily contiguous, metres.
 * ``.elem``  — 14 integer columns ``I J K L M N O P MAT TYPE REAL SECNUM ESYS ELEM_ID``; node ids ≤ 0
@@ -8,7 +10,7 @@
 
 Every reader raises :class:`~preprocessing.core.errors.LSSInputError` naming the file, the line (or the
 element id) and what was expected. Element orientation is checked with the exact Jacobian at the
-corners and at the Gauss points: the disc files are right-handed in file order (spec §2.2), so a
+corners and at the Gauss points: the disc files are right-handed in file order (measured on every disc hex), so a
 non-positive Jacobian is a data error, never silently flipped.
 """
 from __future__ import annotations

@@ -1,7 +1,8 @@
-"""Collagen-fibre stress–strain look-up tables ``Lxx_CFTreeMap_{main,dorsal,lateral}Mat.txt`` (spec §2.7).
+"""Collagen-fibre stress–strain look-up tables ``Lxx_CFTreeMap_{main,dorsal,lateral}Mat.txt`` of the
+VHP model (RemusR9/artisynth_lumbosacralSpineModel, ``geometry/``; read by ``MyImportFunctions.java``).
 
 Entries are ``strain,stress`` (m/m, Pa), separated by blanks or newlines. Only the L4/5 tables exist
-and they are used for every disc (spec §2.7, §8 item 4). Strains must increase strictly (the
+and they are used for every disc (``LSSBase.java``). Strains must increase strictly (the
 ArtiSynth look-up interpolates between the strictly lower and strictly higher key).
 """
 from __future__ import annotations

@@ -1,11 +1,12 @@
-"""Readers for the ligament files of the VHP model (spec §2.6) and the contract ligament types.
+"""Readers for the ligament files of the VHP model (``geometry/*.lig`` of
+RemusR9/artisynth_lumbosacralSpineModel; format as read by ``MyImportFunctions.java``) and the contract ligament types.
 
 * ``Lxx_Ligs_AS.lig``  — two-point axial springs: count; per ligament ``name, nSprings, lengthSum``
   and nSprings lines ``x1,y1,z1, x2,y2,z2`` (point 1 on the upper, point 2 on the lower vertebra) [m].
 * ``Lxx_Ligs_MP.lig``  — multi-point strands: count; per ligament ``name, nStrands, nPoints`` and one
   line of 3·nPoints comma/blank/tab separated coordinates per strand [m].
 * ``Lxx_Ligs_{AS,MP}_UWMat.lig`` — ``name, eps_r, eps_t, k, A`` per ligament, matched **by position**
-  to the geometry file (the names all say ``L45_…``, spec §2.6). ``k`` is the force per unit strain
+  to the geometry file (the names all say ``L45_…`` at every level). ``k`` is the force per unit strain
   of each spring/strand [N]; ``A`` is in mm² and is converted to m² here (it is unused by the force law).
 
 As a guard against a reordered material file, the part of the material name after the level prefix
@@ -83,7 +84,7 @@ class ASGeometry:
     name: str
     p_upper: np.ndarray
     p_lower: np.ndarray
-    length_sum_m: float     # read, unused (spec §2.6)
+    length_sum_m: float     # read, unused (as in MyImportFunctions.java)
     line: int
     source: str
 

@@ -1,15 +1,18 @@
 """Assembly of all passive-model input files into the frozen :class:`PassiveSpineData` (contract:
-``docs/passive_data_contract.md``; spec ``passive_model.md`` §2, §3.4, §4.1–§4.3).
+``docs/passive_data_contract.md``). The files and their assembly are those of the passive ArtiSynth
+model of Remus et al. (2021), PLoS ONE 16:e0250456, in RemusR9/artisynth_lumbosacralSpineModel
+(``hybrid_LSS_model/.../passiveComponents_PlosOne/``: ``LSSBase.java``, ``MyImportFunctions.java``).
 
-* Discs: NP + AN_R1..R4 merged **by node id** (the files of one level share one id space, spec §2.1);
+* Discs: NP + AN_R1..R4 merged **by node id** (the files of one level share one id space: NP/AN_R1 and
+  AN_Rk/AN_R(k+1) interface nodes carry the same id, measured on the files);
   shared ids must carry identical coordinates. The NP/AN tie (NPA∖(NPO∪NPU)) is realised by the
   shared ids and checked. Top/bottom attachment sets = NPO ∪ R1O..R4O / NPU ∪ R1U..R4U.
 * Fibres: 5 layers per disc, node ids checked against the ring's ``.node`` file, ends on the ring's
   O/U sets, region main/dorsal/lateral by point-in-closed-mesh tests (generalised winding number) on
-  the auxiliary meshes after merging coincident vertices (spec §2.8, §3.4).
-* MP ligaments: interior points → nearest merged-AN node within 1 mm (spec §2.6).
+  the auxiliary meshes after merging coincident vertices (the rule of ``LSSBase.java``).
+* MP ligaments: interior points → nearest merged-AN node within 1 mm (``MyImportFunctions.java``).
 * Facets: v2.0 inferior-facet OBJ surfaces (file normals kept), PD meshes (merged, closed), and the
-  V1.x wedge6 meshes with their ``_RB.txt`` attached nodes (spec §4.3).
+  V1.x wedge6 meshes with their ``_RB.txt`` attached nodes (``LSSBase.java`` at tag V1.1).
 
 All positions are metres in the VHP world frame; all index arrays are 0-based into the owning
 object's arrays. Every array of the returned objects is read-only.
@@ -34,7 +37,7 @@ log = logging.getLogger(__name__)
 
 VERTEBRAE = ("L1", "L2", "L3", "L4", "L5", "S1")
 FIBRE_LAYERS = ("R1I", "R1A", "R2A", "R3A", "R4A")
-#: radial fractions f of the fibre layers (spec §3.4, "Schmidt et al., 2006"): r_i = f_i r_ref
+#: radial fractions f of the fibre layers (``LSSBase.java``, citing Schmidt et al. 2006): r_i = f_i r_ref
 RADIAL_FRACTIONS = {"R1I": 0.65, "R1A": 0.738, "R2A": 0.825, "R3A": 0.913, "R4A": 1.0}
 FIBRE_REGIONS = ("main", "dorsal", "lateral")
 SIDES = ("l", "r")
@@ -42,7 +45,7 @@ SIDES = ("l", "r")
 SHARED_NODE_TOL_M = 1e-9
 #: distinct node ids closer than this are a merge defect [m] (ArtiSynth merges within 1e-8 x model radius)
 COINCIDENT_TOL_M = 1e-9
-#: MP interior point → AN node search radius [m] (spec §2.6, [M:405])
+#: MP interior point → AN node search radius [m] (``MyImportFunctions.java``)
 MP_NODE_TOL_M = 1e-3
 #: tolerance between a .fiber file's stored total length and the polyline sum [m]. The files store
 #: the total rounded to 4–6 significant digits (e.g. "1.5395"), so 1e-4 m is the honest bound.
@@ -63,9 +66,9 @@ class FibreLayer:
 
     name: str                   # "R1I" | "R1A" | "R2A" | "R3A" | "R4A"
     node_index: np.ndarray      # (nf, 7) int64 into DiscMesh nodes; [:,0] top rim, [:,-1] bottom rim
-    total_length_file_m: float  # last line of the .fiber file (used for the cross-section, spec §3.4)
+    total_length_file_m: float  # last line of the .fiber file (used for the fibre cross-section)
     region: np.ndarray          # (nf,) str "main" | "dorsal" | "lateral"
-    radial_fraction: float      # f of spec §3.4
+    radial_fraction: float      # f of RADIAL_FRACTIONS
     source: str = ""
 
     @property
@@ -94,7 +97,7 @@ class DiscMesh:
     volume_np_m3: float
     volume_an_m3: float
     tie_nodes: np.ndarray       # NPA∖(NPO∪NPU): NP surface nodes shared with AN_R1 (the NP/AN tie)
-    an_nodes: np.ndarray        # indices of all AN (ring) nodes (the merged AN of spec §4.1)
+    an_nodes: np.ndarray        # indices of all AN (ring) nodes (the merged AN of ``LSSBase.java``)
 
     @property
     def n_nodes(self) -> int:
@@ -210,7 +213,7 @@ def load_disc(geometry_root: str | Path, level: str) -> DiscMesh:
                             f"but {dev[k] * 1e3:.4g} mm away", location=f"node {int(all_ids[k])}",
                             expected=f"identical coordinates for a shared node id (tol {SHARED_NODE_TOL_M:g} m)")
 
-    # the by-id merge must equal ArtiSynth's geometric merge (spec §2.1, §4.1): distinct ids must not
+    # the by-id merge must equal ArtiSynth's geometric merge (``FemFactory.addFem``): distinct ids must not
     # coincide, or the disc would have a crack where ArtiSynth has none
     from scipy.spatial import cKDTree
 
@@ -276,7 +279,7 @@ def _region_meshes(root: Path, level: str) -> tuple[TriMesh, TriMesh]:
 
 
 def classify_fibres(points: np.ndarray, post: TriMesh, lat: TriMesh) -> np.ndarray:
-    """Region of each fibre from its via-points (nf, p, 3) (spec §3.4).
+    """Region of each fibre from its via-points (nf, p, 3) (the rule of ``LSSBase.java``).
 
     dorsal if the first or last point is inside ``post``; else lateral if the first, middle or last is
     inside ``lat``; else main.
@@ -346,7 +349,7 @@ def load_mp_ligaments(geometry_root: str | Path, disc: DiscMesh) -> tuple[MultiP
 def load_legacy_facet(geometry_root: str | Path, level: str, side: str, variant: str = "") -> tuple[FEPart, np.ndarray]:
     """V1.x wedge6 facet ``Lxx_FAC{L,R}_Lk{variant}`` and the indices of its ``_RB{variant}.txt`` nodes.
 
-    ``variant=""`` is the default mesh, ``"_WED"`` the alternative L4/5 meshes (spec §4.3.1).
+    ``variant=""`` is the default mesh, ``"_WED"`` the alternative L4/5 meshes (``L45_FAC{L,R}_L4_WED.*``).
     """
     check_level(level)
     if side not in SIDES:
@@ -370,7 +373,7 @@ def load_facet(geometry_root: str | Path, level: str, side: str) -> FacetJoint:
     surface = read_obj(root / FACET_DIR / f"{level}Fac{upper}{side}_i.obj", name=f"{level}Fac{upper}{side}_i")
     if surface.face_normals_file is None:
         raise LSSInputError(surface.source, "faces without vn normals",
-                            expected="one vn normal per face (needed for the facet extrusion, spec §4.3.2)")
+                            expected="one vn normal per face (needed for the facet extrusion of LSSBase.java)")
     pd = _closed_mesh(root / RB_DIR / f"{lower}_PD{side}_a.obj", f"{lower}_PD{side}_a")
     legacy, attached = load_legacy_facet(root, level, side)
     return _freeze(FacetJoint(level, side, upper, lower, _freeze(surface), _freeze(pd), legacy, attached))

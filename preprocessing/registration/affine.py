@@ -1,4 +1,5 @@
-"""Per-bone registration of the reference muscle points onto the target skeleton (issue 4, stages 1–4).
+"""Per-bone registration of the reference muscle points onto the target skeleton (Remus et al.
+2023, §2.2: landmark clouds, repeatability check, per-bone affine, projection onto the bone surface).
 
 1. Landmarks on every bone of both skeletons (:mod:`preprocessing.registration.landmarks`), user overrides
    from ``data/landmarks/<skeleton>_<bone>.csv``.
@@ -9,9 +10,11 @@
    both skeletons).
 3. Per-bone least-squares transform REF (world, TGT axes) → TGT: 12-parameter affine, or a
    7-parameter similarity where the reference bone is too crude (sacrum: the 5-landmark affine is
-   ill-conditioned, spec §3.4; humeri: 5 nearly collinear landmarks). RMS / max residual and
+   ill-conditioned, singular values 1.3/1.2/0.4 measured; humeri: 5 nearly collinear landmarks). RMS / max residual and
    leave-one-out errors per bone. Applied to every muscle point of that bone after the axis
-   change; points labelled ``pelvis`` lying on the REF sacrum use the sacrum transform (spec §0.6).
+   change; points labelled ``pelvis`` lying on the REF sacrum (``MF_m3t.*``, ``MF_m4t.2/.3``,
+   ``MF_m5.laminar``: 23–41 mm from the pelvis mesh, < 7 mm from the sacrum mesh) use the sacrum
+   transform.
 4. Surface projection: every non-via point with a transform is moved to the closest point of its
    target bone surface; the moved distances are reported per group and flagged above a threshold.
 

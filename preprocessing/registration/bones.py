@@ -1,11 +1,13 @@
 """Bone surfaces of both skeletons for landmarking and registration, in TGT axes (metres).
 
 * target (Visible Human, ``vhp_lss/geometry/RB``): stored world = body-local coordinates.
-  Whole vertebrae are the ``*_Schrumpfverpacken`` meshes (spec §0.3); ``Humerus_l`` is inside-out
-  and gets its winding flipped (spec §0.8).
+  Whole vertebrae are the ``*_Schrumpfverpacken`` ("shrink-wrap") meshes, ``L?_body.obj`` hold only
+  the vertebral bodies (as ``LSSBase.java`` uses them); ``Humerus_l.obj`` is inside-out (signed
+  volume < 0, measured) and gets its winding flipped.
 * reference (Christophy, ``christophy_lumbar/geometry``): vertices mapped to REF world by
-  ``S·v + t`` (spec §2.3, table ``data/christophy_reference_bodies.csv``) and then by R into TGT
-  axes (spec §0.1). The two pelvis halves are concatenated (spec §4.1).
+  ``S·v + t`` (``LumbarSpineBaseDemo.java`` placements, table ``data/christophy_reference_bodies.csv``)
+  and then by R into TGT axes. The two pelvis halves ``pelvis_rv``/``pelvis_lv`` are concatenated
+  (the target pelvis is one body with both hip bones).
 
 OBJ reading goes through :func:`load_oriented`: the project reader
 :func:`preprocessing.core.meshes.read_obj` (vertices merged at 1e-9 m, inside-out winding fixed, polygon

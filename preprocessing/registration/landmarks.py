@@ -1,7 +1,10 @@
-"""Automatic anatomical landmarks on bone surfaces (recipes of reference_model.md §3.2), TGT axes.
+"""Automatic anatomical landmarks on bone surfaces, TGT axes.
 
-Both skeletons are first brought into TGT axes (x anterior, y left, z superior; the REF by spec
-§2.3 + R). Every recipe uses only symmetric, axis-based queries in a *canonical bone frame*: the
+The recipes are this project's automatic stand-in for the supervised virtual palpation of Remus et
+al. (2023), §2.2; they were designed and tested on the REF (Christophy 2012) and TGT (VHP) meshes.
+
+Both skeletons are first brought into TGT axes (x anterior, y left, z superior; the REF by its
+segment placement ``S·v + t`` and the axis change R). Every recipe uses only symmetric, axis-based queries in a *canonical bone frame*: the
 frame in which the bone is upright with its mid-sagittal plane at y = 0. By default that is the
 world frame. ``detect(..., pose=T)`` says the bone was moved by the rigid 4x4 ``T`` (canonical →
 world): the mesh is brought back by T⁻¹, detected, and the landmarks moved by T, so detection is
@@ -22,7 +25,7 @@ Recipes (codes; anatomist names are ``<bone>_<label>``, :data:`LABELS`):
   18–32 mm, 1.5 mm band, concavity check) — 11.
 * humerus (side R or L): HH (iterative sphere fit to the top 35 mm), GT, LT, SH100, SH150.
 
-Deviations from the spec recipes, for repeatability (measured, docs/registration.md): every
+Refinements of the first recipe versions, for repeatability (measured, docs/registration.md): every
 "extreme vertex" landmark (SAP/IAP, ASIS, ICtop, PSIS, LAT, GT, LT) is the centroid of the
 candidate vertices within ``extreme_band_m`` (2 mm) of the extreme, not a single vertex; the
 shaft centroids SH100/SH150 are perimeter centroids of the horizontal section at that level
@@ -201,7 +204,7 @@ def plane_section_centroid(mesh: trimesh.Trimesh, z: float) -> np.ndarray:
 
 @dataclass(frozen=True)
 class RecipeParams:
-    """Recipe constants (spec §3.2), metres."""
+    """Recipe constants (this project's choices, see the module docstring), metres."""
 
     section_y_m: float = 0.2 * MM
     min_loop_area_m2: float = 1.0 * MM * MM
@@ -480,7 +483,7 @@ def user_landmark_file(landmark_dir: str | Path, skeleton: str, bone: str) -> Pa
 
 
 def read_user_landmarks(path: str | Path, bone: str) -> dict[str, np.ndarray]:
-    """User landmarks ``name,x_m,y_m,z_m`` (TGT axes; REF already mapped by §2.3 + R).
+    """User landmarks ``name,x_m,y_m,z_m`` (TGT axes; REF already mapped by ``S·v + t`` and R).
 
     ``name`` is the anatomist name (``L3_spinous_process_tip``) or the recipe code (``SP_tip``)."""
     path = Path(path)
