@@ -15,9 +15,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from preprocessing.mocap.chain import DIRECTION_COEFFICIENTS, APChainGeometry
-
+from preprocessing.mocap.chain import DIRECTION_COEFFICIENTS, APChainGeometry, marker_from_trunk_angles
+from preprocessing.mocap.kinematics import ROM_DEG
 from preprocessing.mocap.ap_fit import COEF_SCALE, NAMES, FitTarget, Objective
+from preprocessing.mocap.markers import AXIS_INDEX, DIRECTIONS
 
 #: a combination whose RMS trajectory effect is below this [mm per scaled unit] counts as not identifiable
 #: (one scaled unit = 10 deg / 10 mm at the ROM; 0.1 mm/unit means a 10 deg change of the coordinate
@@ -62,11 +63,6 @@ def model_sensitivity(geom: APChainGeometry, p: np.ndarray, markers=("LAL41",), 
     """Data-free check: singular values [mm RMS per scaled unit] of the plane trajectories of ``markers``
     over a linear ramp 0..ROM of each direction (other angles zero).  Shows which flat combinations a
     second marker on the plate would remove."""
-    from preprocessing.mocap.chain import marker_from_trunk_angles
-
-    from preprocessing.mocap.kinematics import ROM_DEG
-    from preprocessing.mocap.markers import AXIS_INDEX, DIRECTIONS
-
     out = {}
     for d, names in DIRECTION_COEFFICIENTS.items():
         _, ax, sign, coords = DIRECTIONS[d]

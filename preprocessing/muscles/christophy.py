@@ -30,6 +30,7 @@ import numpy as np
 from preprocessing.core.errors import LSSInputError, SourceLine, parse_floats, parse_ints, read_lines
 from preprocessing.muscles.muscle_set import (MIRROR_BODY, REFERENCE_TO_PROJECT_BODY, Fascicle, MuscleSet, PathPoint, Quantity,
                       WrapRef, point_kinds, strip_side)
+from preprocessing.muscles.reference_skeleton import load_reference_bodies
 
 # keyword -> (unit, kind) for the scalar lines; kind "float" or "int"
 SCALAR_KEYWORDS: dict[str, tuple[str, str]] = {
@@ -214,8 +215,6 @@ def world_mean_z(f: Fascicle, translation_z: dict[str, float]) -> float:
 
 def read_christophy_muscles(path: str | Path, correct_sides: bool = True) -> MuscleSet:
     """Parse ``ChristophyMuscle.txt`` into a reference-segment-frame :class:`MuscleSet` (see module doc)."""
-    from preprocessing.muscles.reference_skeleton import load_reference_bodies
-
     path = Path(path)
     blocks = _parse_blocks(path)
     names = [b.name for b in blocks]

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
+from preprocessing.core.meshes import read_obj
 from preprocessing.muscles.reference_skeleton import ReferenceSkeleton, load_reference_bodies, ref_to_tgt
 
 log = logging.getLogger(__name__)
@@ -40,8 +41,6 @@ TARGET_FILES = {
 
 def load_oriented(path: str | Path) -> tuple[trimesh.Trimesh, bool]:
     """(mesh, winding_was_flipped) via the project OBJ reader (polygons fan-triangulated)."""
-    from preprocessing.core.meshes import read_obj
-
     tm = read_obj(path, merge_tol=1e-9, allow_polygons=True)
     return tm.to_trimesh(), bool(tm.inside_out)
 
@@ -49,8 +48,6 @@ def load_oriented(path: str | Path) -> tuple[trimesh.Trimesh, bool]:
 def load_obj(path: str | Path) -> trimesh.Trimesh:
     """An OBJ as ``trimesh.Trimesh`` with the winding as stored (project reader, vertices merged at
     1e-9 m, polygons fan-triangulated); raises LSSInputError naming file and line."""
-    from preprocessing.core.meshes import read_obj
-
     tm = read_obj(path, merge_tol=1e-9, allow_polygons=True)
     return trimesh.Trimesh(vertices=tm.vertices.copy(), faces=tm.faces.copy(), process=False)
 

@@ -1,7 +1,9 @@
 """Christophy muscle-file importer, reference skeleton and axis change: counts from the real file
-(spec §1, §0.5) and error cases on small broken copies."""
+(``ChristophyMuscle.txt`` of the ArtiSynth port amir-abdi/artisynth-rl; groups as in Remus et al. 2023,
+Table 2; counts and side defects measured on the file) and error cases on small broken copies."""
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -15,7 +17,7 @@ from preprocessing.muscles import reference_skeleton as rs
 
 TABLE2_RIGHT = {"QL": 18, "PM": 11, "MF": 25, "IT": 8, "IL": 4, "LT": 21, "LL": 5, "RA": 1, "IO": 6, "EO": 6,
                 "LD": 14}
-# spec §1.3, both sides, reference segment names -> project names
+# point use per segment, both sides (measured on the file), reference segment names -> project names
 BODY_USE = {"thorax": 186, "pelvis": 118, "L2": 76, "L3": 60, "L4": 58, "sacrum": 46, "L1": 30, "L5": 28,
             "abdomen": 14, "humerus_r": 14, "humerus_l": 14}
 
@@ -79,7 +81,7 @@ def _world_z(ms, name):
 
 def test_side_defects_detected_and_corrected(ms, muscle_file):
     raw = read_christophy_muscles(muscle_file, correct_sides=False)
-    # the file's defects (spec §0.5)
+    # the file's defects: rect_abd_r/_l swapped, LTpT_T12_l a copy of LTpT_T12_r
     assert np.all(_world_z(raw, "rect_abd_r") < 0) and np.all(_world_z(raw, "rect_abd_l") > 0)
     assert np.allclose(raw["LTpT_T12_l"].positions_m, raw["LTpT_T12_r"].positions_m)
     assert len(ms.notes) == 3 and len(ms.corrections) == 3
@@ -89,12 +91,14 @@ def test_side_defects_detected_and_corrected(ms, muscle_file):
     assert np.all(_world_z(ms, "LTpT_T12_l") < 0)
     m = np.array([1.0, 1.0, -1.0])
     worst = 0.0
-    for f in ms.select(side="R"):
+    right = list(ms.select(side="R"))
+    assert len(right) == 119
+    for f in right:
         g = ms[f.base_name + "_l"]
         assert np.mean(_world_z(ms, f.name)) > 0
         assert f.n_points == g.n_points
         worst = max(worst, float(np.abs(f.positions_m * m - g.positions_m).max()))
-    assert worst < 1.3e-3 + 1e-9  # spec §0.5: left = mirror of right within 1.3 mm
+    assert 0 < worst < 1.3e-3 + 1e-9  # measured: left = mirror of right within 1.3 mm, not exactly
 
 
 def test_table_round_trip(ms):
@@ -106,7 +110,8 @@ def test_table_round_trip(ms):
 
 
 def test_reference_world_attachments_near_own_mesh(ms, christophy_geometry):
-    """Spec §2.3: with w = p + t and mesh w = S v + t, L4 points sit on the L4 mesh (median < 1 mm)."""
+    """LumbarSpineBaseDemo.java placement: with w = p + t and mesh w = S v + t, L4 points sit on the L4
+    mesh (median < 1 mm; 58 L4 points over both sides, 29 on the right)."""
     import trimesh
 
     sk = rs.load_reference_bodies()
@@ -117,6 +122,7 @@ def test_reference_world_attachments_near_own_mesh(ms, christophy_geometry):
     verts = b.mesh_to_world(mesh.vertices)
     tm = trimesh.Trimesh(verts, mesh.faces, process=False)
     pts = np.array([p.position_m for f in world.select(side="R") for p in f.points if p.body == "L4"])
+    assert len(pts) == 29
     d = np.abs(trimesh.proximity.signed_distance(tm, pts))
     assert np.median(d) < 1.0e-3
 
@@ -149,7 +155,7 @@ def test_pathpoint_frozen():
     p = PathPoint("L1", [0.0, 1.0, 2.0], "origin")
     with pytest.raises(ValueError):
         p.position_m[0] = 3.0
-    with pytest.raises(Exception):
+    with pytest.raises(dataclasses.FrozenInstanceError):
         p.body = "L2"
     with pytest.raises(ValueError):
         PathPoint("L1", [0.0, 1.0], "origin")

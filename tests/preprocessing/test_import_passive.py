@@ -1,6 +1,13 @@
-"""Counts, volumes and geometry facts of the real VHP passive-model files (spec passive_model.md §2–§4, §7).
+"""Counts, volumes and geometry facts of the real VHP passive-model files.
 
-The whole model is loaded once per session (``passive`` fixture, ~5 s).
+The files are those of the passive ArtiSynth model of Remus et al. (2021), PLoS ONE 16:e0250456
+(RemusR9/artisynth_lumbosacralSpineModel, ``passiveComponents_PlosOne/geometry``). Expected counts,
+id ranges, volumes (exact 2x2x2 Gauss integration), bounding boxes, fibre lengths and region counts
+were measured on these files independently of the importer (numpy; ray-casting containment for the
+fibre regions); material values are those of the ``*_UWMat.lig`` and ``L45_CFTreeMap_*Mat.txt``
+files; assembly rules are those of ``LSSBase.java``.
+
+The whole model is loaded once per test run (``passive`` fixture, ~5 s).
 """
 from __future__ import annotations
 
@@ -24,9 +31,9 @@ def passive(vhp_geometry):
 
 
 # ------------------------------------------------------------------------------------------------
-# §7.1: every disc FE file (nodes, id ranges, hex8 count, element id range, exact volume, bbox)
+# every disc FE file (nodes, id ranges, hex8 count, element id range, exact volume, bbox; measured)
 # ------------------------------------------------------------------------------------------------
-SPEC_7_1 = """
+DISC_FILES = """
 L12_NP 1001 631 2121 732 961 1692 7600.8 -12.09 -17.00 157.16 16.02 16.92 173.77
 L12_AN_R1 560 631 1400 240 721 960 1738.1 -13.34 -18.75 156.89 17.59 18.66 174.25
 L12_AN_R2 560 561 1274 240 481 720 2022.3 -14.83 -20.50 156.61 19.46 20.48 174.76
@@ -53,10 +60,10 @@ L51_AN_R2 616 617 1232 264 529 792 2328.3 -10.46 -24.14 -6.85 18.10 24.14 17.44
 L51_AN_R3 616 5 924 264 265 528 2797.5 -11.66 -26.36 -7.74 19.65 26.37 17.92
 L51_AN_R4 616 1 616 264 1 264 3309.6 -13.28 -28.22 -8.71 21.20 28.23 18.44
 """
-ROWS_7_1 = [r.split() for r in SPEC_7_1.strip().splitlines()]
+ROWS_DISC_FILES = [r.split() for r in DISC_FILES.strip().splitlines()]
 
 
-@pytest.mark.parametrize("row", ROWS_7_1, ids=[r[0] for r in ROWS_7_1])
+@pytest.mark.parametrize("row", ROWS_DISC_FILES, ids=[r[0] for r in ROWS_DISC_FILES])
 def test_disc_file_statistics(vhp_geometry, row):
     name = row[0]
     n_nodes, id_lo, id_hi, n_el, e_lo, e_hi = map(int, row[1:7])
@@ -68,7 +75,7 @@ def test_disc_file_statistics(vhp_geometry, row):
     assert len(part.node_ids) == n_nodes and (part.node_ids.min(), part.node_ids.max()) == (id_lo, id_hi)
     assert len(part.elem_ids) == n_el and (part.elem_ids.min(), part.elem_ids.max()) == (e_lo, e_hi)
     assert part.volume_m3 / MM3 == pytest.approx(vol, abs=0.05)
-    # every element positive at all corners in file order (spec §2.2, §7.1)
+    # every element positive at all corners in file order (right-handed ANSYS hex8 ordering)
     assert np.all(fe_io.jacobian_dets(part.coords, part.conn, "hex8", "corner") > 0)
     assert np.allclose(part.coords.min(axis=0) / MM, bb[0], atol=0.006)
     assert np.allclose(part.coords.max(axis=0) / MM, bb[1], atol=0.006)
@@ -90,7 +97,7 @@ def test_gauss_volume_is_exact_for_a_skewed_hex():
 
 
 # ------------------------------------------------------------------------------------------------
-# §4.1, §7.1, §7.2, §7.5: assembled discs
+# assembled discs (LSSBase.java assembly; counts measured)
 # ------------------------------------------------------------------------------------------------
 DISC = {  # level: nodes merged, free, NPO(=NPU), NP elems, AN elems, V_NP, V_AN [mm^3], nodes/ring
     "L12": (2121, 1515, 143, 732, 960, 7600.8, 8980.1, 560),
@@ -148,7 +155,7 @@ def test_disc_assembly(passive, level):
     assert len(np_set & r1) == per_ring // 2 and not (np_set & r2)
     assert d.volume_np_m3 / MM3 == pytest.approx(v_np, abs=0.05)
     assert d.volume_an_m3 / MM3 == pytest.approx(v_an, abs=0.05)
-    # top nodes lie above bottom nodes along the disc axis (spec §4.1 pairing upper/lower)
+    # top nodes lie above bottom nodes along the disc axis (LSSBase.java pairs top -> upper vertebra)
     axis = d.coords[d.top_nodes].mean(0) - d.coords[d.bottom_nodes].mean(0)
     assert axis[2] > 5 * MM
 
@@ -161,16 +168,16 @@ def test_disc_coords_are_metres_and_arrays_read_only(passive):
 
 
 # ------------------------------------------------------------------------------------------------
-# §2.3, §3.4, §7.3: fibres
+# fibres (.fiber files; regions by the LSSBase.java rule; counts and lengths measured)
 # ------------------------------------------------------------------------------------------------
-SPEC_REGIONS = {  # d/l/m per layer R1I R1A R2A R3A R4A (spec §3.4 table)
+FIBRE_REGION_COUNTS = {  # dorsal/lateral/main per layer R1I R1A R2A R3A R4A (measured, ray casting)
     "L12": ["34/28/18"] * 5,
     "L23": ["34/28/18"] * 5,
     "L34": ["36/28/16"] + ["34/28/18"] * 4,
     "L45": ["38/26/16", "38/26/16", "38/24/18", "38/24/18", "36/26/18"],
     "L51": ["28/48/12", "32/40/16", "32/40/16", "34/38/16", "38/32/18"],
 }
-SPEC_FIBRE_LENGTH = {
+FIBRE_LAYER_LENGTH_M = {  # polyline sum per layer R1I R1A R2A R3A R4A (measured)
     "L12": (1.43851, 1.53950, 1.64904, 1.77121, 1.90329),
     "L23": (1.43163, 1.55471, 1.66636, 1.78614, 1.91464),
     "L34": (1.47833, 1.59785, 1.70472, 1.81709, 1.92884),
@@ -184,7 +191,7 @@ def test_fibre_layers(passive, level):
     d = passive.disc(level)
     nf = 88 if level == "L51" else 80
     assert [f.name for f in d.fibres] == list(FIBRE_LAYERS)
-    for f, regions, length in zip(d.fibres, SPEC_REGIONS[level], SPEC_FIBRE_LENGTH[level]):
+    for f, regions, length in zip(d.fibres, FIBRE_REGION_COUNTS[level], FIBRE_LAYER_LENGTH_M[level], strict=True):
         assert f.node_index.shape == (nf, 7)
         assert f.radial_fraction == RADIAL_FRACTIONS[f.name]
         assert np.all(np.isin(f.node_index, d.an_nodes))
@@ -200,12 +207,15 @@ def test_fibre_layers(passive, level):
 
 
 def test_fibre_radial_fractions_order_and_reference_radius(passive):
-    """r_ref = sqrt(0.16 V_AN / (pi sum f_i^2 L_i)) reproduces the spec §3.4 values (µm)."""
-    spec = {"L12": 277.29, "L23": 287.70, "L34": 286.87, "L45": 298.48, "L51": 288.72}
+    """Cross-section rule of ``LSSBase.java``: r_ref = sqrt(0.16 V_AN / (pi sum f_i^2 L_i)), 16 % fibre
+    volume fraction (Shirazi-Adl et al. 1986), f_i of Schmidt et al. (2006); values measured (µm)."""
+    expected_um = {"L12": 277.29, "L23": 287.70, "L34": 286.87, "L45": 298.48, "L51": 288.72}
+    assert [d.level for d in passive.discs] == list(LEVELS)
+    assert [RADIAL_FRACTIONS[k] for k in FIBRE_LAYERS] == sorted(RADIAL_FRACTIONS.values())   # inner to outer
     for d in passive.discs:
         s = sum(f.radial_fraction ** 2 * f.total_length_file_m for f in d.fibres)
         r_ref = np.sqrt(0.16 * d.volume_an_m3 / (np.pi * s))
-        assert r_ref * 1e6 == pytest.approx(spec[d.level], abs=0.05)
+        assert r_ref * 1e6 == pytest.approx(expected_um[d.level], abs=0.05)
 
 
 def test_fibre_tables(passive):
@@ -222,7 +232,7 @@ def test_fibre_tables(passive):
 
 
 # ------------------------------------------------------------------------------------------------
-# §2.6, §4.2: ligaments
+# ligaments (*_Ligs_AS.lig, *_Ligs_MP.lig and their *_UWMat.lig)
 # ------------------------------------------------------------------------------------------------
 AS_SPRINGS = {"CL_R": 10, "CL_L": 10, "LF": 11, "ISL": 8, "SSL": 1, "ITL_R": 2, "ITL_L": 2}
 
@@ -274,10 +284,10 @@ def test_multi_point_ligaments(passive):
 
 
 # ------------------------------------------------------------------------------------------------
-# §2.5, §4.3: facets
+# facets (FE/LSS_Facets/*_i.obj, RB/*_PD*_a.obj, V1.1 FE facet meshes; counts measured)
 # ------------------------------------------------------------------------------------------------
 FACET_OBJ = {"L12": (53, 79), "L23": (48, 71), "L34": (47, 70), "L45": (44, 65), "L51": (35, 51)}
-LEGACY = {  # (level, side): nodes, wedges, attached (spec §4.3.1)
+LEGACY = {  # (level, side): nodes, wedges, attached of Lxx_FAC{L,R}_Lk.node/.elem/_RB.txt (measured)
     ("L12", "l"): (38, 24, 19), ("L12", "r"): (38, 24, 19), ("L23", "l"): (38, 24, 19), ("L23", "r"): (38, 24, 19),
     ("L34", "l"): (70, 52, 35), ("L34", "r"): (68, 50, 34), ("L45", "l"): (68, 50, 34), ("L45", "r"): (70, 52, 35),
     ("L51", "l"): (66, 48, 33), ("L51", "r"): (68, 50, 34),
@@ -294,7 +304,7 @@ def test_facets(passive):
         s = f.surface
         assert (len(s.vertices), len(s.faces)) == FACET_OBJ[f.level]
         assert not s.watertight and not s.merged_vertices
-        # file normals kept: left agree with the winding, right are opposite (spec §2.5)
+        # file normals kept: left agree with the winding, right are opposite (measured)
         v = s.vertices[s.faces]
         geo = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
         agree = np.einsum("ij,ij->i", geo, s.face_normals_file)
@@ -310,8 +320,8 @@ def test_facets(passive):
         nodes, wedges, att = LEGACY[(f.level, f.side)]
         assert f.legacy_fe.cell_type == "wedge6"
         assert (len(f.legacy_fe.node_ids), len(f.legacy_fe.elem_ids), len(f.legacy_attached)) == (nodes, wedges, att)
-        # the original facet surface lies on the PD surface: spec §4.3.2 says within 0.03 mm; measured
-        # max 0.045 mm (L1/2 r, mean 0.032 mm), all others <= 0.035 mm (docs/importers.md)
+        # the original facet surface lies on the PD surface (the model's 0.5 mm gap is made by translating
+        # it): measured max 0.045 mm (L1/2 r, mean 0.032 mm), all others <= 0.035 mm (docs/importers.md)
         _, dist, _ = trimesh.proximity.closest_point(pd.to_trimesh(), s.vertices)
         assert dist.max() < 0.05 * MM and dist.mean() < 0.035 * MM
 
@@ -324,7 +334,7 @@ def test_legacy_wed_variants(vhp_geometry):
 
 
 # ------------------------------------------------------------------------------------------------
-# §1.3, §7.6: rigid meshes
+# rigid meshes (geometry/RB; counts and volumes measured)
 # ------------------------------------------------------------------------------------------------
 VERT_COUNTS = {"L1": (4026, 8052, 3823, 6774), "L2": (4350, 8700, 3936, 7034), "L3": (4631, 9262, 2956, 5240),
                "L4": (4369, 8738, 2356, 4078), "L5": (4551, 9102, 3409, 6050), "S1": (13255, 26550, 2653, 4442)}
@@ -339,7 +349,7 @@ def test_vertebra_meshes(passive):
         assert (v.body.n_vertices_file, len(v.body.faces)) == (bv, bf)
         assert v.whole.watertight and v.body.watertight and not v.whole.inside_out
         assert v.whole.volume_m3 * 1e6 == pytest.approx(SHRINK_CM3[name], abs=5e-4)
-        # mass with rho = 1500 (spec §1.3)
+        # Euler characteristic: genus 1 (vertebral foramen) for L1-L5, genus 11 for S1 (measured)
         euler = len(v.whole.vertices) - len(v.whole.to_trimesh().edges_unique) + len(v.whole.faces)
         assert euler == (2 - 2 * 11 if name == "S1" else 0)
 
@@ -372,6 +382,9 @@ def test_auxiliary_meshes_close_only_after_merging(vhp_geometry):
             pts = lo + rng.random((100, 3)) * (hi - lo)
             wn = merged.winding_number(pts)
             clear = np.abs(wn - 0.5) > 0.1
+            inside = merged.contains(pts)[clear]
+            # the comparison must see points on both sides (measured: 19-51 of 100 inside, none ambiguous)
+            assert clear.sum() >= 95 and 10 <= inside.sum() <= clear.sum() - 10
             assert np.array_equal(merged.contains(pts)[clear], merged.to_trimesh().contains(pts)[clear])
 
 
@@ -392,8 +405,9 @@ def test_inventory(passive, vhp_geometry, christophy_geometry, tmp_path):
     assert inv["discs"]["L51"]["fibres"]["R1I"]["lateral"] == 48
     assert inv["ligaments"]["L34"]["two_point"]["LF"]["springs"] == 11
     m = inv["muscles"]
-    if m["status"] == "ok":
-        assert sum(m["by_side"].values()) == m["fascicles"] == sum(c["R"] + c["L"] for c in m["by_group"].values())
+    assert m["status"] == "ok", m.get("reason")                 # the Christophy file was given
+    assert m["fascicles"] == 238 and m["by_side"] == {"R": 119, "L": 119}
+    assert sum(c["R"] + c["L"] for c in m["by_group"].values()) == 238 and m["path_points"] == 644
     js, md = write_inventory(inv, tmp_path / "inventory.json", tmp_path / "inventory.md")
     assert json.loads(js.read_text())["totals"] == t
     text = md.read_text()
@@ -401,7 +415,7 @@ def test_inventory(passive, vhp_geometry, christophy_geometry, tmp_path):
 
 
 # ------------------------------------------------------------------------------------------------
-# §2.1, §2.4, §7.2: node sets and interfaces of the raw files
+# node sets and interfaces of the raw files (one id space per level; counts measured)
 # ------------------------------------------------------------------------------------------------
 NODE_SETS = {"L12": (280, 143), "L23": (280, 139), "L34": (280, 139), "L45": (281, 147), "L51": (308, 133)}
 
@@ -440,8 +454,9 @@ def test_node_sets_and_interfaces(vhp_geometry, level):
 
 @pytest.mark.parametrize("level", LEVELS)
 def test_fibres_criss_cross(passive, level):
-    """Each layer holds equal numbers of fibres of opposite helical sense (spec §2.3)."""
+    """Each layer holds equal numbers of fibres of opposite helical sense (measured: 40+40, L5/S1 44+44)."""
     d = passive.disc(level)
+    assert len(d.fibres) == 5
     c = d.coords[d.np_nodes].mean(axis=0)
     for f in d.fibres:
         p = d.coords[f.node_index] - c

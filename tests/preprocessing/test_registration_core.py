@@ -1,4 +1,5 @@
-"""Registration stages 1-4: transform recovery, pose equivariance, repeatability determinism,
+"""Registration (Remus et al. 2023, §2.2: landmarks, repeatability, per-bone affine, surface projection):
+transform recovery, pose equivariance, repeatability determinism,
 user overrides, config schema, and the end-to-end outputs on the real data (fast settings)."""
 from __future__ import annotations
 
@@ -63,7 +64,7 @@ def test_affine_of_mesh_and_landmarks_recovered_exactly(reference_bones):
 
 def test_register_bone_pair_recovers_scaling(reference_bones):
     """Any bone pair: landmark both meshes with one recipe and fit. A REF L2 scaled by 1.3 (the REF→TGT
-    lumbar size ratio, spec §0.4) and shifted in the sagittal plane is recovered to 2 %; the recipes'
+    lumbar size ratio: TGT vertebrae are 1.28–1.42x the scaled REF ones) and shifted in the sagittal plane is recovered to 2 %; the recipes'
     absolute constants (2 mm bands, 4–35 mm articular window) are not scale invariant, hence not exact."""
     mesh = reference_bones["L2"].mesh
     c = mesh.vertices.mean(axis=0)
@@ -97,6 +98,7 @@ def test_detection_moves_with_rigidly_moved_mesh(target_bones, bone):
     rng = np.random.default_rng(11)
     mesh = target_bones[bone].mesh
     base = lmk.detect(mesh, bone)
+    assert len(base) == {"L3": 13, "pelvis": 11, "humerus_r": 5}[bone]
     T = rg.rigid(rg.random_rotation(rng, np.radians(40)), np.array([0.3, -0.2, 0.5]))
     moved = trimesh.Trimesh(rg.apply_transform(T, mesh.vertices), mesh.faces, process=False)
     got = lmk.detect(moved, bone, pose=T)
@@ -114,8 +116,10 @@ def test_detection_moves_with_rigidly_moved_mesh(target_bones, bone):
         assert np.linalg.norm(rg.apply_transform(Ti, got2[k][None])[0] - base[k]) < 4e-3, k
 
 
-def test_target_landmarks_match_spec_and_lssbase(target_bones):
-    """Spec §3.3: TGT L3 values; automatic VB_ant within 1.5 mm of LSSBase L?_antC (spec §2.5)."""
+def test_target_landmarks_match_reference_values_and_lssbase(target_bones):
+    """TGT L3 SP_tip/TP_L within 0.6 mm of reference values computed independently with the same recipe
+    on ``L3_Schrumpfverpacken.obj``; automatic VB_ant within 1.5 mm of the hand-picked ``L?_antC``
+    markers of ``LSSBase.java`` (RemusR9/artisynth_lumbosacralSpineModel)."""
     L = {b: lmk.detect(target_bones[b].mesh, b) for b in ("L1", "L3", "L5")}
     antC = {"L1": (0.01533, 0, 0.18954), "L3": (0.03362, 0, 0.10722), "L5": (0.02749, 0, 0.01780)}
     for b, p in antC.items():
@@ -123,14 +127,15 @@ def test_target_landmarks_match_spec_and_lssbase(target_bones):
     assert np.allclose(L["L3"]["SP_tip"], [-0.0561, 0, 0.0806], atol=6e-4)
     assert np.allclose(L["L3"]["TP_L"], [-0.0168, 0.0466, 0.1069], atol=6e-4)
     s = lmk.detect(target_bones["sacrum"].mesh, "sacrum", context={"L5_VB_inf": L["L5"]["VB_inf"]})
-    # S1 endplate centre vs mid-point of LSSBase S1 supAnte/supPost (-0.7, 0, 0.5) mm
+    # S1 endplate centre vs mid-point of the LSSBase.java markers FM_S1_supAnte/FM_S1_supPost (-0.7, 0, 0.5) mm
     assert np.linalg.norm(s["S1_sup"] - [-0.0007, 0, 0.0005]) < 3e-3
     with pytest.raises(lmk.LandmarkError, match="L5 inferior endplate"):
         lmk.detect(target_bones["sacrum"].mesh, "sacrum")
 
 
 def test_vertebra_recipe_applies_to_thoracic(christophy_geometry):
-    """The recipe machinery works on any vertebra, e.g. REF T12 (spec §3.2 thorax list)."""
+    """The recipe machinery works on any vertebra, e.g. REF T12: VB_c within 1 mm of a reference value
+    computed independently with the same recipe on ``thoracic12_s.obj`` (x0.87, LumbarSpineBaseDemo.java)."""
     from preprocessing.muscles.reference_skeleton import load_reference_bodies, ref_to_tgt
     from preprocessing.registration.bones import load_obj
 
@@ -234,7 +239,7 @@ def test_outputs_and_residuals(stages):
     res = pd.read_csv(out / "res.csv").set_index("bone")
     assert list(res.index) == list(REGISTERED_BONES)
     assert set(res["model"]) == {"affine", "similarity"} and res.loc["sacrum", "model"] == "similarity"
-    # lumbar affine residuals at the REF resolution limit (spec §3.3: about 4 mm)
+    # lumbar affine residuals at the REF resolution limit (about half the 7.9 mm mean REF edge length)
     assert (res.loc[["L1", "L2", "L3", "L4", "L5"], "rms_m"] < 5e-3).all()
     assert (res["loo_rms_m"] >= res["rms_m"]).all()
     tr = json.loads((out / "transforms.json").read_text())
@@ -242,7 +247,7 @@ def test_outputs_and_residuals(stages):
         M = np.array(tr["bones"][b]["matrix"])
         assert M.shape == (4, 4) and np.allclose(M[3], [0, 0, 0, 1])
         assert np.linalg.det(M[:3, :3]) > 0   # no reflection
-    # lumbar scale 1.1-1.5 (spec §0.4)
+    # lumbar scale 1.1-1.5 (TGT vertebrae are about 1.3-1.4x the scaled REF ones)
     for b in ("L1", "L2", "L3", "L4", "L5"):
         sv = np.array(tr["bones"][b]["singular_values"])
         assert (sv > 1.0).all() and (sv < 1.6).all()
@@ -274,6 +279,7 @@ def test_projection_onto_bones(stages, target_bones):
     proj = reg[reg["kind"] != "via"]
     assert proj["projected"].all() and not reg.loc[reg["kind"] == "via", "projected"].any()
     # every projected attachment lies on its target bone surface (within 1 µm)
+    assert set(proj["mapping_bone"]) == set(REGISTERED_BONES)
     for b, g in proj.groupby("mapping_bone"):
         xyz = g[["x_m", "y_m", "z_m"]].to_numpy(float)
         _, d, _ = trimesh.proximity.closest_point(target_bones[b].mesh, xyz)
@@ -284,16 +290,17 @@ def test_projection_onto_bones(stages, target_bones):
     via = reg[reg["kind"] == "via"]
     assert np.allclose(via[["x_m", "y_m", "z_m"]].to_numpy(float),
                        via[["x_affine_m", "y_affine_m", "z_affine_m"]].to_numpy(float))
-    # flagged = moved beyond the threshold; the psoas' simplified pelvic insertion (22 mm off the REF
-    # bone, spec §1.5) is among them, on-bone attachments mostly are not
+    # flagged = moved beyond the threshold; the psoas' simplified pelvic insertion (one point shared by
+    # all 11 PM fascicles of a side, 22 mm off the REF bone) is among them, on-bone attachments mostly are not
     assert (proj["flagged"] == (proj["moved_m"] > cfg.projection_flag_threshold_m)).all()
     ps = proj[(proj["group"] == "PM") & (proj["body"] == "pelvis")]
-    assert ps["flagged"].all()
+    assert len(ps) == 22 and ps["flagged"].all()
     on_bone = proj[(proj["ref_bone_distance_m"] < 3e-3) & (proj["group"] != "PM")]
     assert np.median(on_bone["moved_m"]) < 5e-3
-    # §0.6: MF 'pelvis' points lying on the sacrum are mapped with the sacrum transform
+    # MF 'pelvis' points lying on the sacrum (MF_m3t.*, MF_m4t.2/.3, MF_m5.laminar) use the sacrum transform
     mf = pts[pts["fascicle"].isin(["MF_m3t.1_r", "MF_m5.laminar_r"]) & (pts["body"] == "pelvis")]
-    assert (mf["mapping_bone"] == "sacrum").all()
+    assert len(mf) == 2 and (mf["mapping_bone"] == "sacrum").all()
+    assert ((pts["body"] == "pelvis") & (pts["mapping_bone"] == "sacrum")).sum() == 12
     d = pd.read_csv(out / "proj.csv")
     assert set(d["group"]) >= {"PM", "MF", "QL", "LD", "LL"}
 
