@@ -25,6 +25,7 @@ M0 = np.array([0.1345, 0.0, 0.0488]) + Ry(7 * D) @ np.array(ac.AP_MARKERS_LOCAL[
 
 def test_marker_on_ellipsoid_surface():
     a, b, c = G.ap_semi_axes
+    assert sorted(ac.AP_MARKERS_LOCAL) == ["LAL41", "LAL42", "LAL43"]
     for m in ac.AP_MARKERS_LOCAL.values():
         assert (m[0] / a) ** 2 + (m[1] / b) ** 2 + (m[2] / c) ** 2 == pytest.approx(1.0)
         assert m[0] > 0                                    # anterior surface

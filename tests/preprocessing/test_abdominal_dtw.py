@@ -49,8 +49,14 @@ def test_known_warp_recovered(w, tol):
     # plain DTW: within about one grid step (1/200); the derivative term compares a'(tau) = f'(g) g'
     # with b' = f', so where g' != 1 it pulls the path slightly off the true warp (about 3 steps at w = 0.05)
     assert np.max(np.abs(est - g)) < tol
-    if w == 0.0:   # the plain DTW distance of exactly warped copies is only discretisation error
-        assert d < 0.05 * np.sum(np.abs(a - b))
+
+
+def test_plain_dtw_distance_of_warped_copies_is_discretisation_error():
+    tau = np.linspace(0, 1, 201)
+    f = lambda t: np.sin(2 * np.pi * t) + 0.5 * t            # noqa: E731
+    a, b = f(tau + 0.15 * np.sin(np.pi * tau)), f(tau)
+    d, _ = dtw.dtw_align(a, b, derivative_weight=0.0)
+    assert d < 0.05 * np.sum(np.abs(a - b))
 
 
 def test_derivative_term_reduces_singularities():

@@ -72,7 +72,9 @@ def test_reference_curves_follow_the_model(noise_free):
     refs, targets = noise_free
     obj = ap_fit.Objective(targets, G, derivative_weight=0.0, band=None)
     sim = obj.simulate(P_TRUE)
-    for t, s in zip(targets, sim):
+    assert len(targets) == len(sim) == len(refs) == 8                  # 4 directions x 2 plane coordinates
+    assert {r.direction for r in refs} == {"flexion", "extension", "lateral_bending", "axial_rotation"}
+    for t, s in zip(targets, sim, strict=True):
         rng = np.ptp(s)
         assert np.max(np.abs(t.target_mm - s)) < max(0.6, 0.02 * rng), (t.direction, t.coordinate)
     # the DTW-averaged thorax angle ends at the trim ROM
@@ -114,7 +116,9 @@ def test_flexion_trajectory_recovered_theta2_not_identifiable(noise_free):
     assert "phi_p1" not in identifiability.unidentifiable_set(sens)
     # moving along the flat combination leaves the marker path (pointwise, no DTW) practically unchanged
     v = np.zeros(10)
-    for n, c in sens["flexion"]["unidentifiable_combinations"][0].items():
+    combination = sens["flexion"]["unidentifiable_combinations"][0]
+    assert abs(combination["theta2_flex_p1"]) > 0.1                       # the flat direction moves theta2
+    for n, c in combination.items():
         v[ap_fit.NAMES.index(n)] = c * ap_fit.COEF_SCALE[ap_fit.NAMES.index(n)]
     a = np.zeros((31, 3))
     a[:, 1] = np.linspace(0, 30, 31) * np.pi / 180

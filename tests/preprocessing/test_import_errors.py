@@ -386,8 +386,8 @@ def test_obj_fast_path_agrees_with_checked_parser(vhp_geometry):
         p = vhp_geometry / rel
         fast = meshes._parse_obj_fast(meshes._raw_lines(p))
         slow = meshes._parse_obj_checked(p, read_lines(p))
-        assert fast is not None
-        for a, b in zip(fast, slow):
+        assert fast is not None and len(fast) == len(slow) == 5
+        for a, b in zip(fast, slow, strict=True):
             assert np.array_equal(a, b)
 
 
@@ -438,7 +438,9 @@ def test_obj_polygons_fan_triangulated_on_request(tmp_path):
 
 def test_christophy_meshes_readable(christophy_geometry):
     """The project reader also reads the reference (Christophy) meshes: tab separated, sacrum with quads."""
-    for p in sorted(christophy_geometry.glob("*.obj")):
+    objs = sorted(christophy_geometry.glob("*.obj"))
+    assert len(objs) == 24
+    for p in objs:
         m = read_obj(p, merge_tol=1e-9, allow_polygons=True)
         assert len(m.faces) > 0 and np.all(np.isfinite(m.vertices))
     sac = read_obj(christophy_geometry / "sacrum.obj", allow_polygons=True)
