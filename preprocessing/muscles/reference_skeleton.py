@@ -2,14 +2,15 @@
 
 Facts come from ``data/christophy_reference_bodies.csv`` (one row per muscle-file segment, each
 with a ``source`` naming the Java file of the ArtiSynth port amir-abdi/artisynth-rl). Rules
-(``LumbarSpineBaseDemo.java``: meshes are scaled in body coordinates, then translated; checked by the
-median distance of the muscle points to their own segment's mesh, 0.3–1.0 mm on the bony segments):
+(``LumbarSpineBaseDemo.java``: meshes are scaled in body coordinates, then translated; checked by
+the median distance of the muscle points to their own segment's mesh, 0.3–1.0 mm for the lumbar,
+torso, pelvis and right-humerus points; the L4 points are tested):
 
 * mesh vertex in REF world: ``w = S_body · v + t_body`` (S = per-axis mesh scale),
 * muscle point in REF world: ``w = p + t_segment`` (no scale: the muscle data is already in the
   scaled space).
 
-Axis change: REF axes (OpenSim) (x anterior, y superior, z right) → TGT axes (x anterior,
+Axis change: REF axes (OpenSim: x anterior, y superior, z right) → TGT axes (x anterior,
 y left, z superior) by the proper rotation ``R = [[1,0,0],[0,0,-1],[0,1,0]]``:
 ``(x, y, z)_tgt = (x, -z, y)_ref``. Diagonal inertias permute as ``(Jxx, Jzz, Jyy)``.
 """
