@@ -8,7 +8,8 @@ from preprocessing.core.configuration import validate_config
 
 PROJECT = Path(workflow.basedir)
 SCHEMAS = PROJECT / "workflow" / "schemas"
-validate_config(config, SCHEMAS)
+# errors name the configuration file(s) in use (config/config.yaml, or --configfile)
+validate_config(config, SCHEMAS, source=", ".join(str(f) for f in workflow.configfiles) or "config/config.yaml")
 
 
 def project_path(path):
