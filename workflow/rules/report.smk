@@ -18,7 +18,7 @@ rule report:
     benchmark:
         "benchmarks/report.tsv"
     resources:
-        mem_mb=500,
+        mem_mb=400,
     conda:
         "../envs/lss-hybrid.yaml"
     script:
