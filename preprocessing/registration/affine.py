@@ -29,11 +29,13 @@ from pathlib import Path
 from typing import Mapping
 
 import numpy as np
+import pandas as pd
 import trimesh
 
 from preprocessing.registration.landmarks import (RECIPE_CODES, Landmark, LandmarkError, RecipeParams, apply_overrides, detect, landmark_name,
                         landmark_set, recipe_for, user_landmark_file)
 from preprocessing.muscles.muscle_set import MuscleSet
+from preprocessing.muscles.reference_skeleton import R_REF_TO_TGT
 from preprocessing.registration.bones import REGISTERED_BONES, Bone
 
 log = logging.getLogger(__name__)
@@ -105,7 +107,6 @@ def _context(name: str, done: Mapping[str, Mapping[str, Landmark]]) -> dict | No
 
 
 def landmarks_table(skeleton: str, lms: Mapping[str, Mapping[str, Landmark]]):
-    import pandas as pd
 
     rows = [(skeleton, b, lm.name, lm.code, *lm.position_m.tolist(), lm.source)
             for b, d in lms.items() for lm in d.values()]
@@ -183,7 +184,6 @@ def repeatability(bones: Mapping[str, Bone], skeleton: str, baseline: Mapping[st
     depend on the bone order. Returned columns: skeleton, bone, name, code, n_runs, n_failed,
     rms_from_mean_m, max_from_baseline_m, rms_<kind>_m (about the baseline), source.
     """
-    import pandas as pd
 
     rows = []
     names = bone_order(bones)
@@ -414,7 +414,6 @@ def fit_all(ref_lms, tgt_lms, sets: Mapping[str, list[str]], models: Mapping[str
 
 
 def residuals_table(fits: Mapping[str, BoneFit]):
-    import pandas as pd
 
     rows = [{"bone": b, "n_landmarks": f.n_landmarks, "model": f.model, "rms_m": f.rms_m, "max_m": f.max_m,
              "loo_rms_m": f.loo_rms_m, "loo_max_m": f.loo_max_m,
@@ -424,7 +423,6 @@ def residuals_table(fits: Mapping[str, BoneFit]):
 
 
 def landmark_residuals_table(fits: Mapping[str, BoneFit]):
-    import pandas as pd
 
     rows = [{"bone": b, "name": n, "residual_m": r, "loo_error_m": e}
             for b, f in fits.items() for n, r, e in zip(f.names, f.residuals_m, f.loo_errors_m)]
@@ -433,7 +431,6 @@ def landmark_residuals_table(fits: Mapping[str, BoneFit]):
 
 def transforms_record(fits: Mapping[str, BoneFit], skeleton_translations: Mapping[str, np.ndarray]) -> dict:
     """JSON record: per bone the 4x4 REF-world(TGT axes) → TGT matrix and the REF segment → TGT matrix."""
-    from preprocessing.muscles.reference_skeleton import R_REF_TO_TGT
 
     bones = {}
     for b, f in fits.items():
@@ -525,7 +522,6 @@ def project_points(points, tgt_bones: Mapping[str, Bone], flag_threshold_m: floa
 
 
 def projection_distances_table(points):
-    import pandas as pd
 
     rows = []
     p = points[points["projected"]]
