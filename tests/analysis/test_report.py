@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from pypdf import PdfReader
 
 from analysis.report import build_report, stage_status
 from analysis.figures.skeleton_views import FIGURE1_VIEWS, Surface, hex_boundary_faces, write_skeleton_views
@@ -30,6 +31,33 @@ def test_report_from_stage_outputs(tmp_path):
     assert out.read_bytes().startswith(b"%PDF")
     assert _pdf_pages(out) >= 5
     assert not [p for p in out.parent.iterdir() if p.name.startswith(".")], "no temporary file left behind"
+
+
+def test_pdf_text_states_every_stage_and_its_status(tmp_path):
+    """The title page of the PDF itself (its extracted text) carries the stage-status table."""
+    csv = tmp_path / "rom.csv"
+    pd.DataFrame({"case": ["flexion"], "flexion_deg": [3.2]}).to_csv(csv, index=False)
+    out = tmp_path / "report.pdf"
+    build_report(out, {"passive_validation": [csv], "abdominal": [tmp_path / "missing.csv"]},
+                 ROOT / "data" / "invivo_reference.csv", title="status test", config={"probe_key": 7}, root=ROOT)
+    reader = PdfReader(out)
+    title = reader.pages[0].extract_text()
+    assert "status test" in title and "Stage status" in title
+    lines = [ln for ln in title.splitlines() if ln.strip()]
+    # one row per stage of the study, in pipeline order, with the status the files imply
+    expected = [("Passive hybrid FE-MB spine", "passive_validation done"),
+                ("Muscle registration, TA, auxiliary bodies", "stage not available in this workflow"),
+                ("Abdominal kinematics from motion capture", "incomplete (1 outputs missing) - SYNTHETIC input"),
+                ("Intra-abdominal pressure model", "not built yet"),
+                ("13 sagittal load cases with/without TA vs in vivo data", "not built yet")]
+    for stage, status in expected:
+        row = [ln for ln in lines if stage in ln]
+        assert len(row) == 1, f"stage {stage!r} not one row of the status table: {row}"
+        assert status in row[0]
+    assert sum(" - not built yet" in ln for ln in lines) == 5  # rule "-", status: the five unbuilt stages
+    text = "\n".join(p.extract_text() for p in reader.pages)
+    assert "probe_key" in text, "the configuration appendix is in the PDF"
+    assert "flexion_deg" in text, "the stage's table is in the PDF"
 
 
 def test_stage_status_names_unbuilt_and_synthetic_stages(tmp_path):
