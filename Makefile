@@ -8,6 +8,9 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 CORES  ?= 2
+# The workflow profile (rerun-incomplete, show-failed-logs: a rule's error reaches the console). Snakemake
+# finds workflow/profiles/default by itself only when the Snakefile sits in workflow/; ours is at the top.
+SMK    := $(BIN)/snakemake --workflow-profile workflow/profiles/default
 
 .PHONY: report test test-slow test-config lint dryrun bench clean-venv
 
@@ -18,7 +21,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 report: $(STAMP)
-	$(BIN)/snakemake --cores $(CORES) --printshellcmds all
+	$(SMK) --cores $(CORES) all
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q || [ $$? -eq 5 ]
@@ -27,11 +30,11 @@ test-slow: $(STAMP)
 	$(BIN)/python -m pytest -q -m slow || [ $$? -eq 5 ]
 
 test-config: $(STAMP)
-	$(BIN)/snakemake --snakefile Snakefile --directory .test --configfile .test/config.yaml --cores $(CORES) all
+	$(SMK) --snakefile Snakefile --directory .test --configfile .test/config.yaml --cores $(CORES) all
 
 lint: $(STAMP)
-	$(BIN)/snakemake --lint
-	$(BIN)/snakemake -n all
+	$(SMK) --lint
+	$(SMK) -n all
 
 bench: $(STAMP)
 	$(BIN)/python -m sim.benchmarks.passive

@@ -2,13 +2,17 @@
 
 ``config/config.yaml`` is checked when the workflow starts: the top level against
 ``workflow/schemas/config.schema.yaml`` and each section against ``<section>.schema.yaml`` when that
-file exists. Unknown keys, wrong types and out-of-range values raise :class:`LSSInputError` naming the
-dotted key (e.g. ``passive.moment_Nm``) and what was expected.
+file exists. Unknown keys, wrong types, out-of-range and non-finite values (NaN, inf pass JSON-schema
+range checks, so they are rejected separately) raise :class:`LSSInputError` naming the dotted key (e.g.
+``passive.moment_Nm``) and what was expected. The configuration files themselves are re-read strictly
+(:func:`read_config_file`): a YAML syntax error names its line, and a key or section given twice in one
+mapping (which YAML loaders silently resolve to the last one) is an error naming both lines.
 """
 from __future__ import annotations
 
 import copy
 import json
+import math
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -37,6 +41,66 @@ _DefaultingValidator = _with_defaults(Draft202012Validator)
 SCHEMA_DIR = Path(__file__).resolve().parents[2] / "workflow" / "schemas"
 
 
+class _StrictLoader(yaml.SafeLoader):
+    """Safe YAML loader that refuses a key given twice in one mapping."""
+
+
+def _mapping_without_duplicates(loader: _StrictLoader, node: yaml.MappingNode, deep: bool = False) -> dict:
+    seen: dict = {}
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node, deep=True)
+        try:
+            first = seen.get(key)
+        except TypeError:
+            continue  # unhashable key: let the constructor report it
+        if first is not None:
+            raise yaml.constructor.ConstructorError(
+                None, None, f"key {key!r} given twice (first on line {first + 1})", key_node.start_mark)
+        seen[key] = key_node.start_mark.line
+    return loader.construct_mapping(node, deep=deep)
+
+
+_StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _mapping_without_duplicates)
+
+
+def read_config_file(path: str | Path) -> dict:
+    """Read a YAML configuration file strictly: UTF-8 (a BOM is accepted), no duplicate keys or
+    sections, a mapping at the top level. Errors name the file and the line."""
+    path = Path(path)
+    try:
+        text = path.read_bytes().decode("utf-8-sig")
+    except OSError as exc:
+        raise LSSInputError(path, f"cannot read configuration: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise LSSInputError(path, f"not UTF-8 text (byte {exc.start})", expected="a UTF-8 YAML file") from None
+    try:
+        data = yaml.load(text, Loader=_StrictLoader)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        problem = getattr(exc, "problem", None) or str(exc)
+        raise LSSInputError(path, f"invalid YAML: {problem}",
+                            line=(mark.line + 1) if mark is not None else None) from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise LSSInputError(path, f"top level is a {type(data).__name__}", expected="a mapping of sections")
+    return data
+
+
+def _non_finite(obj: Any, prefix: str = "") -> list[str]:
+    """Dotted keys of every NaN or infinite number in a nested mapping/list."""
+    bad = []
+    if isinstance(obj, Mapping):
+        for k, v in obj.items():
+            bad += _non_finite(v, f"{prefix}.{k}" if prefix else str(k))
+    elif isinstance(obj, (list, tuple)):
+        for i, v in enumerate(obj):
+            bad += _non_finite(v, f"{prefix}[{i}]")
+    elif isinstance(obj, float) and not math.isfinite(obj):
+        bad.append(f"{prefix} = {obj}")
+    return bad
+
+
 def load_schema(path: str | Path) -> dict:
     path = Path(path)
     try:
@@ -61,6 +125,9 @@ def _describe(error, prefix: str) -> str:
 
 def validate_section(instance: Any, schema: Mapping, name: str, source: str | Path = "config/config.yaml") -> Any:
     """Validate ``instance`` in place (defaults filled) and return it; raise on the first errors."""
+    bad = _non_finite(instance, name)
+    if bad:
+        raise LSSInputError(source, "non-finite value(s): " + "; ".join(bad[:5]), expected="finite numbers")
     errors = sorted(_DefaultingValidator(schema).iter_errors(instance), key=lambda e: list(e.absolute_path))
     if errors:
         msgs = "; ".join(_describe(e, name) for e in errors[:5])
@@ -69,8 +136,12 @@ def validate_section(instance: Any, schema: Mapping, name: str, source: str | Pa
     return instance
 
 
-def validate_config(cfg: dict, schema_dir: str | Path, source: str | Path = "config/config.yaml") -> dict:
-    """Validate the whole configuration (in place, defaults filled) and return it."""
+def validate_config(cfg: dict, schema_dir: str | Path, source: str | Path = "config/config.yaml",
+                    files: tuple[str | Path, ...] = ()) -> dict:
+    """Validate the whole configuration (in place, defaults filled) and return it. ``files`` are the
+    configuration files it was read from: each is re-read strictly first (syntax, duplicate keys)."""
+    for f in files:
+        read_config_file(f)
     schema_dir = Path(schema_dir)
     validate_section(cfg, load_schema(schema_dir / "config.schema.yaml"), "", source)
     for section in sorted(cfg):
@@ -88,3 +159,19 @@ def validated_section(name: str, cfg: Mapping | None, schema_dir: str | Path = S
     stage options built from it (``X.from_mapping``) read every value from the config or the schema."""
     raw = json.loads(json.dumps(dict(cfg or {})))
     return validate_section(raw, load_schema(Path(schema_dir) / f"{name}.schema.yaml"), name)
+
+
+def require_directories(cfg: Mapping, keys: tuple[str, ...], root: str | Path,
+                        source: str | Path = "config/config.yaml") -> None:
+    """Every dotted key in ``keys`` whose value is not null must name an existing folder (relative paths
+    from ``root``); a misspelt folder is an error, not silently an empty one."""
+    for dotted in keys:
+        node: Any = cfg
+        for part in dotted.split("."):
+            node = node.get(part) if isinstance(node, Mapping) else None
+        if node is None:
+            continue
+        p = Path(node)
+        p = p if p.is_absolute() else Path(root) / p
+        if not p.is_dir():
+            raise LSSInputError(source, f"key '{dotted}': folder {p} does not exist", expected="an existing folder")

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from preprocessing.core.configuration import validate_config, validate_section
+from preprocessing.core.configuration import read_config_file, require_directories, validate_config, validate_section
 from preprocessing.core.errors import LSSInputError
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -129,3 +129,83 @@ def test_test_configuration_is_a_full_valid_config(config):
         if "cases" not in passive_schema.get("properties", {}):
             pytest.skip("passive.cases is not in the passive schema of this revision yet")
     validate_config(test_cfg, SCHEMAS)
+
+
+# --- bad configuration files: NaN, duplicates, syntax, encoding, missing folders ----------------------
+
+@pytest.mark.parametrize("dotted, value", [("passive.moment_Nm", float("nan")), ("passive.follower_N", float("inf")),
+                                           ("abdominal.noise_m", float("-inf"))])
+def test_non_finite_value_is_rejected_naming_the_key(config, dotted, value):
+    section, key = dotted.split(".")
+    config[section][key] = value
+    with pytest.raises(LSSInputError, match=rf"{dotted} = {value}"):
+        validate_config(config, SCHEMAS)
+
+
+def test_nan_in_a_list_is_rejected(config):
+    config["abdominal"]["fit"]["mesh_tolerance"] = float("nan")
+    with pytest.raises(LSSInputError, match=r"abdominal\.fit\.mesh_tolerance"):
+        validate_config(config, SCHEMAS)
+
+
+def _config_text() -> str:
+    return (ROOT / "config" / "config.yaml").read_text()
+
+
+def test_duplicate_section_names_both_lines(tmp_path):
+    text = _config_text() + "\npassive:\n  moment_Nm: 5.0\n"
+    f = tmp_path / "config.yaml"
+    f.write_text(text)
+    first = next(i for i, ln in enumerate(text.splitlines(), 1) if ln.startswith("passive:"))
+    last = len(text.splitlines()) - 1
+    with pytest.raises(LSSInputError) as err:
+        read_config_file(f)
+    msg = str(err.value)
+    assert "'passive' given twice" in msg and f"first on line {first}" in msg and f"line {last}" in msg
+
+
+def test_duplicate_nested_key_is_rejected(tmp_path):
+    f = tmp_path / "config.yaml"
+    f.write_text("passive:\n  moment_Nm: 7.5\n  moment_Nm: 5.0\n")
+    with pytest.raises(LSSInputError, match=r"'moment_Nm' given twice \(first on line 2\)"):
+        read_config_file(f)
+
+
+def test_yaml_syntax_error_names_the_line(tmp_path):
+    f = tmp_path / "config.yaml"
+    f.write_text("passive:\n  moment_Nm: 7.5\n  follower_N: [500\nreport:\n  title: x\n")
+    with pytest.raises(LSSInputError, match=r"config\.yaml.*line [45]"):
+        read_config_file(f)
+
+
+def test_bom_and_crlf_are_accepted_with_identical_content(tmp_path):
+    f = tmp_path / "config.yaml"
+    f.write_bytes(b"\xef\xbb\xbf" + _config_text().replace("\n", "\r\n").encode())
+    assert read_config_file(f) == yaml.safe_load(_config_text())
+
+
+@pytest.mark.parametrize("payload, problem", [(b"\xff\xfe\x00p\x00a", "not UTF-8"), (b"- a\n- b\n", "top level is a list")])
+def test_not_utf8_or_not_a_mapping(tmp_path, payload, problem):
+    f = tmp_path / "config.yaml"
+    f.write_bytes(payload)
+    with pytest.raises(LSSInputError, match=problem):
+        read_config_file(f)
+
+
+def test_validate_config_rereads_its_files_strictly(config, tmp_path):
+    f = tmp_path / "config.yaml"
+    f.write_text("report:\n  title: a\nreport:\n  title: b\n")
+    with pytest.raises(LSSInputError, match="'report' given twice"):
+        validate_config(config, SCHEMAS, files=(f,))
+
+
+def test_missing_folders_named_by_the_config_are_errors(config, tmp_path):
+    config["registration"]["landmark_dir"] = "data/no_such_folder"
+    with pytest.raises(LSSInputError, match=r"registration\.landmark_dir.*no_such_folder"):
+        require_directories(config, ("reference_data.mirror", "registration.landmark_dir"), ROOT)
+    config["registration"]["landmark_dir"] = "data/landmarks"
+    config["reference_data"]["mirror"] = str(tmp_path / "absent")
+    with pytest.raises(LSSInputError, match=r"reference_data\.mirror"):
+        require_directories(config, ("reference_data.mirror", "registration.landmark_dir"), ROOT)
+    config["reference_data"]["mirror"] = None
+    require_directories(config, ("reference_data.mirror", "registration.landmark_dir"), ROOT)  # both fine

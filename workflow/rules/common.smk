@@ -4,12 +4,14 @@
 # from the repository root, so a run in another working directory reads the same data tables.
 from pathlib import Path
 
-from preprocessing.core.configuration import validate_config
+from preprocessing.core.configuration import require_directories, validate_config
 
 PROJECT = Path(workflow.basedir)
 SCHEMAS = PROJECT / "workflow" / "schemas"
 # errors name the configuration file(s) in use (config/config.yaml, or --configfile)
-validate_config(config, SCHEMAS, source=", ".join(str(f) for f in workflow.configfiles) or "config/config.yaml")
+CONFIG_SOURCE = ", ".join(str(f) for f in workflow.configfiles) or "config/config.yaml"
+validate_config(config, SCHEMAS, source=CONFIG_SOURCE, files=tuple(workflow.configfiles))
+require_directories(config, ("reference_data.mirror", "registration.landmark_dir"), PROJECT, CONFIG_SOURCE)
 
 
 def project_path(path):

@@ -1,7 +1,8 @@
 $schema: "https://json-schema.org/draft/2020-12/schema"
 description: >
   Top level of config/config.yaml. Each section is validated further against
-  workflow/schemas/<section>.schema.yaml when that file exists.
+  workflow/schemas/<section>.schema.yaml when that file exists. Every section has a default,
+  so a configuration may omit any of them.
 type: object
 additionalProperties: false
 properties:
@@ -28,4 +29,3 @@ properties:
         pattern: "\\.pdf$"
         default: reports/validation_report.pdf
     default: {}
-required: [reference_data]
