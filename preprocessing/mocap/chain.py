@@ -44,29 +44,9 @@ from typing import Sequence
 
 import numpy as np
 
+from preprocessing.core.geometry import rot_x, rot_y, rot_z
+
 DEG = np.pi / 180.0
-
-
-# --------------------------------------------------------------------------------------------- rotations
-def rot_x(a):
-    a = np.asarray(a, float)
-    c, s = np.cos(a), np.sin(a)
-    o, z = np.ones_like(a), np.zeros_like(a)
-    return np.stack([np.stack([o, z, z], -1), np.stack([z, c, -s], -1), np.stack([z, s, c], -1)], -2)
-
-
-def rot_y(a):
-    a = np.asarray(a, float)
-    c, s = np.cos(a), np.sin(a)
-    o, z = np.ones_like(a), np.zeros_like(a)
-    return np.stack([np.stack([c, z, s], -1), np.stack([z, o, z], -1), np.stack([-s, z, c], -1)], -2)
-
-
-def rot_z(a):
-    a = np.asarray(a, float)
-    c, s = np.cos(a), np.sin(a)
-    o, z = np.ones_like(a), np.zeros_like(a)
-    return np.stack([np.stack([c, -s, z], -1), np.stack([s, c, z], -1), np.stack([z, z, o], -1)], -2)
 
 
 def trunk_rotation(alpha: np.ndarray) -> np.ndarray:

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from preprocessing.core.errors import LSSInputError
+from preprocessing.core.geometry import elementary_rotation, read_only
 from preprocessing.core.tables import iter_rows, optional_float
 
 MIRROR_Y = np.diag([1.0, -1.0, 1.0])
@@ -31,23 +32,6 @@ MIRROR_Y = np.diag([1.0, -1.0, 1.0])
 _COLUMNS = ("name", "table1_row", "geometry", "dim_x_m", "dim_y_m", "dim_z_m", "radius_m", "length_m",
             "tx_m", "ty_m", "tz_m", "rx_deg", "ry_deg", "rz_deg", "rotation_order", "parent_body", "role", "source")
 GEOMETRIES = ("ellipsoid", "cylinder")
-
-
-def _ro(a) -> np.ndarray:
-    a = np.array(a, dtype=float)
-    a.setflags(write=False)
-    return a
-
-
-def elementary_rotation(axis: str, angle_rad: float) -> np.ndarray:
-    c, s = np.cos(angle_rad), np.sin(angle_rad)
-    if axis == "X":
-        return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
-    if axis == "Y":
-        return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
-    if axis == "Z":
-        return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
-    raise ValueError(f"bad rotation axis {axis!r}")
 
 
 def body_fixed_rotation(angles_rad, order: str = "XYZ") -> np.ndarray:
@@ -84,7 +68,7 @@ class AuxiliaryBody:
         if self.geometry not in GEOMETRIES:
             raise ValueError(f"{self.name}: geometry {self.geometry!r} not in {GEOMETRIES}")
         for k in ("semi_axes_m", "translation_m", "rotation_deg"):
-            object.__setattr__(self, k, _ro(getattr(self, k)))
+            object.__setattr__(self, k, read_only(getattr(self, k)))
         if self.geometry == "ellipsoid" and not (np.all(np.isfinite(self.semi_axes_m)) and np.all(self.semi_axes_m > 0)):
             raise ValueError(f"{self.name}: ellipsoid needs 3 positive semi-axes")
         if self.geometry == "cylinder" and not (self.radius_m > 0 and self.length_m > 0):

@@ -39,6 +39,7 @@ import trimesh
 
 from preprocessing.core.configuration import validated_section
 from preprocessing.core.errors import LSSInputError
+from preprocessing.core.geometry import partner_name
 from preprocessing.muscle_model.auxiliary_bodies import AuxiliaryBodySet
 from preprocessing.muscle_model.musculotendon import reference_lengths as _reference_lengths
 from preprocessing.muscle_model.thorax_substitute import (fit_substitute_thorax, fit_substitute_thorax_landmarks,
@@ -269,11 +270,11 @@ def redirect_rectus_over_plate(right: MuscleSet, plate, body: str = ABDOMINAL_PL
 # --- mirroring ---------------------------------------------------------------------------------
 
 def mirror_name(name: str) -> str:
-    if name.endswith("_r"):
-        return name[:-2] + "_l"
-    if name.endswith("_l"):
-        return name[:-2] + "_r"
-    raise ValueError(f"fascicle name {name!r} has no side suffix")
+    """The fascicle of the other side (``..._r`` <-> ``..._l``)."""
+    partner = partner_name(name, ("_l", "_r"))
+    if partner is None:
+        raise ValueError(f"fascicle name {name!r} has no side suffix")
+    return partner
 
 
 def mirror_fascicle(f: Fascicle) -> Fascicle:

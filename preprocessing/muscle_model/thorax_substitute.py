@@ -25,6 +25,8 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
+from preprocessing.core.geometry import fit_sphere
+
 #: Weight of each humeral-head pair relative to one L1 landmark (modelling choice, docs/muscle_model.md).
 HH_WEIGHT = 3.0
 #: Number of landmarks in L1 recipe A (:mod:`preprocessing.registration.landmarks`); total weight given to the L1 correspondences.
@@ -98,27 +100,17 @@ def fit_thorax_transform(src: np.ndarray, dst: np.ndarray, weights: np.ndarray |
     return _params_to_transform(sol.x, o)
 
 
-def sphere_fit(points: np.ndarray) -> tuple[np.ndarray, float]:
-    """Algebraic least-squares sphere: returns (centre, radius)."""
-    P = np.asarray(points, float)
-    A = np.c_[2 * P, np.ones(len(P))]
-    b = np.sum(P * P, axis=1)
-    sol, *_ = np.linalg.lstsq(A, b, rcond=None)
-    c = sol[:3]
-    return c, float(np.sqrt(sol[3] + c @ c))
-
-
 def humeral_head_centre(vertices: np.ndarray, window_m: float = 0.035, rounds: int = 5) -> tuple[np.ndarray, float]:
     """HH recipe of :mod:`preprocessing.registration.landmarks`: iterative sphere fit to the vertices within ``window_m`` of the top (max z)."""
     V = np.asarray(vertices, float)
     P = V[V[:, 2] > V[:, 2].max() - window_m]
-    c, r = sphere_fit(P)
+    c, r = fit_sphere(P)
     for _ in range(rounds):
         d = np.abs(np.linalg.norm(P - c, axis=1) - r)
         keep = d < max(0.002, 2.0 * np.median(d))
         if keep.sum() < 10:
             break
-        c, r = sphere_fit(P[keep])
+        c, r = fit_sphere(P[keep])
     return c, r
 
 

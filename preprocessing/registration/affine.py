@@ -34,6 +34,7 @@ import trimesh
 
 from preprocessing.registration.landmarks import (RECIPE_CODES, Landmark, LandmarkError, RecipeParams, apply_overrides, detect, landmark_name,
                         landmark_set, recipe_for, user_landmark_file)
+from preprocessing.core.geometry import partner_name
 from preprocessing.muscles.muscle_set import MuscleSet
 from preprocessing.muscles.reference_skeleton import R_REF_TO_TGT
 from preprocessing.registration.bones import REGISTERED_BONES, Bone
@@ -236,15 +237,6 @@ def repeatability(bones: Mapping[str, Bone], skeleton: str, baseline: Mapping[st
     return pd.DataFrame(rows)
 
 
-def mirror_name(name: str) -> str | None:
-    """Name of the bilateral partner (``..._L`` ↔ ``..._R``), None for midline landmarks."""
-    if name.endswith("_L"):
-        return name[:-2] + "_R"
-    if name.endswith("_R"):
-        return name[:-2] + "_L"
-    return None
-
-
 def _well_posed(names, positions, model: str) -> bool:
     """Enough landmarks, and not coplanar (affine) / not collinear (similarity)."""
     if len(names) < MIN_LANDMARKS[model]:
@@ -274,14 +266,14 @@ def registration_sets(rep, threshold_m: float, models: Mapping[str, str],
         model = models.get(bone, "affine")
         pos = None if positions is None else positions.get(bone)
         worst = g.groupby("name", sort=False)["rms_from_mean_m"].max().fillna(np.inf)
-        pair_worst = {n: max(v, worst.get(mirror_name(n), -np.inf)) for n, v in worst.items()}
+        pair_worst = {n: max(v, worst.get(partner_name(n), -np.inf)) for n, v in worst.items()}
         ok = [n for n in worst.index if pair_worst[n] <= threshold_m]
         if not _well_posed(ok, pos, model):
             for n in sorted(worst.index, key=lambda k: pair_worst[k]):
                 if _well_posed(ok, pos, model):
                     break
                 if n not in ok:
-                    ok += [n] + ([mirror_name(n)] if mirror_name(n) in worst.index and mirror_name(n) not in ok else [])
+                    ok += [n] + ([partner_name(n)] if partner_name(n) in worst.index and partner_name(n) not in ok else [])
             log.warning("%s: too few or degenerate landmarks below %.1f mm for a %s; kept the least variable "
                         "flagged ones", bone, threshold_m * 1e3, model)
         out[bone] = [n for n in worst.index if n in ok]

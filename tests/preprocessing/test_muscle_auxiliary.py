@@ -6,8 +6,8 @@ import pytest
 
 from preprocessing.muscle_model.auxiliary_bodies import body_fixed_rotation, load_auxiliary_bodies
 from preprocessing.core.errors import LSSInputError
-from preprocessing.muscle_model.thorax_substitute import (ThoraxTransform, fit_thorax_transform, humeral_head_centre,
-                                             sphere_fit)
+from preprocessing.core.geometry import fit_sphere
+from preprocessing.muscle_model.thorax_substitute import ThoraxTransform, fit_thorax_transform, humeral_head_centre
 
 
 @pytest.fixture(scope="module")
@@ -97,7 +97,7 @@ def test_sphere_and_humeral_head():
     d = rng.normal(size=(3000, 3))
     d /= np.linalg.norm(d, axis=1)[:, None]
     P = c + r * d
-    c1, r1 = sphere_fit(P)
+    c1, r1 = fit_sphere(P)
     np.testing.assert_allclose(c1, c, atol=1e-12)
     assert abs(r1 - r) < 1e-12
     # a humerus-like point set: head sphere on top of a shaft below it
