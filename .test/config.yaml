@@ -47,9 +47,9 @@ registration:
 muscle_model:
   # Completion, musculotendon parameters and outputs (docs/muscle_model.md; schema workflow/schemas/muscle_model.schema.yaml).
   include_ta: true                          # false: the w/oTA model (119 fascicles per side)
-  specific_tension_N_per_cm2: 100           # K; the calibration stage chooses it (methods §2.7: 46, 73, 100)
+  specific_tension_N_per_cm2: 100           # K; the calibration stage chooses it (Remus et al. 2023, §2.7: 46, 73, 100)
   reference_specific_tension_N_per_cm2: 46  # behind the reference max_force values (PCSA = max_force / 46)
-  optimal_sarcomere_length_um: 2.8          # methods §2.3
+  optimal_sarcomere_length_um: 2.8          # Remus et al. 2023, §2.3
   body_mass_kg: null                        # target b of Eq. 1: not sourced (data/body_masses.csv) -> ratio 1
   reference_body_mass_kg:
     christophy_2012: null                   # b_ref: not sourced

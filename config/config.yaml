@@ -11,7 +11,7 @@ passive:
   # Passive hybrid FE-MB L1-S1 model (issue 3; docs/passive.md; schema workflow/schemas/passive.schema.yaml).
   moment_Nm: 7.5                        # ROM pure moments on L1
   follower_N: 500.0                     # follower load of the FL_ cases
-  combined_modes: true                  # spec §6 combined modes (unverified assignment)
+  combined_modes: true                  # combined modes of the upstream model README (unverified assignment)
   output_steps: 3                       # recorded moment increments per case
   load_steps: 1                         # Newton load steps per increment (auto cut-back)
   tol_force_N: 1.0e-3                   # residual max-norm (moments / 0.01 m)
@@ -45,9 +45,9 @@ registration:
 muscle_model:
   # Completion, musculotendon parameters and outputs (docs/muscle_model.md; schema workflow/schemas/muscle_model.schema.yaml).
   include_ta: true                          # false: the w/oTA model (119 fascicles per side)
-  specific_tension_N_per_cm2: 100           # K; the calibration stage chooses it (methods §2.7: 46, 73, 100)
+  specific_tension_N_per_cm2: 100           # K; the calibration stage chooses it (Remus et al. 2023, §2.7: 46, 73, 100)
   reference_specific_tension_N_per_cm2: 46  # behind the reference max_force values (PCSA = max_force / 46)
-  optimal_sarcomere_length_um: 2.8          # methods §2.3
+  optimal_sarcomere_length_um: 2.8          # Remus et al. 2023, §2.3
   body_mass_kg: null                        # target b of Eq. 1: not sourced (data/body_masses.csv) -> ratio 1
   reference_body_mass_kg:
     christophy_2012: null                   # b_ref: not sourced

@@ -16,10 +16,10 @@ Steps (each recorded in ``Fascicle.corrections`` / ``MuscleSet.notes``):
    ``MF_m4t.2/.3`` and ``MF_m5.laminar`` lie on the sacrum; they are re-assigned to the sacrum and
    mapped with the sacrum transform.
 3. **Wrap references → Table 1 surfaces**: ``Chest_r/l`` → ``thoracic_wrap_r/l``; ``Cylinder`` and
-   ``Cylinder2`` → ``lumbar_wrap`` (the paper kept only one lumbar wrapping body, discussion notes).
+   ``Cylinder2`` → ``lumbar_wrap`` (the paper kept only one lumbar wrapping body, Remus et al. 2023, Discussion).
    ``LD_R12_r`` has no wrap in the file while ``LD_R12_l`` has ``Chest_l`` and Table 2 lists all 14
    LD fascicles as thoracic-wrapped: the wrap is added to the right one (data defect of ``ChristophyMuscle.txt``).
-4. **Rectus abdominis** is redirected over the abdominal plate by a via point (discussion notes,
+4. **Rectus abdominis** is redirected over the abdominal plate by a via point (Remus et al. 2023, Discussion,
    :func:`redirect_rectus_over_plate`); **transversus abdominis** (optional,
    :mod:`preprocessing.muscle_model.transversus`) is appended to the right side.
 5. **Left side = mirror image of the right** about the target sagittal plane y = 0 (exact negation of
@@ -262,7 +262,7 @@ def redirect_rectus_over_plate(right: MuscleSet, plate, body: str = ABDOMINAL_PL
         via = PathPoint(body, plate.to_world(np.array([[xl, yl, 0.0]]))[0], "via")
         pts = f.points[:k + 1] + (via,) + f.points[k + 1:]
         note = (f"{f.name}: via point on the anterior surface of the abdominal plate ('RA is redirected over AP', "
-                f"discussion notes; position: plate-centre height, straight-line lateral offset, not sourced)")
+                f"Remus et al. 2023, Discussion; position: plate-centre height, straight-line lateral offset, not sourced)")
         out.append(replace(f, points=pts, corrections=f.corrections + (note,)))
     return MuscleSet(tuple(out), right.frame, right.source, right.notes)
 
@@ -317,7 +317,7 @@ WRAP_DIFFERENCE_REASON = (
     "The reference file assigns wrap objects to 8 right fascicles of the lumbar group set (IL_L1-L4, IL_R5-R6, "
     "LTpL_L1, LTpT_R12) and 18 (+LD_R12 from the left record) of the thoracic set. Table 2 reports more lumbar wraps "
     "(MF 1, IT 7, LT 2, LD 3), which the authors added during their manual finalisation ('minor adjustments ... "
-    "considering muscle wrapping', methods §2.2); which fascicles they are is documented only in the unavailable "
+    "considering muscle wrapping', Remus et al. 2023, §2.2); which fascicles they are is documented only in the unavailable "
     "Supplementary Material S5, so the reference assignments are kept.")
 
 

@@ -1,9 +1,9 @@
-"""Musculotendon parameters (methods §2.3, Eq. 1) for the completed muscle set.
+"""Musculotendon parameters (Remus et al. 2023, §2.3, Eq. 1) for the completed muscle set.
 
 Per fascicle:
 
 * reference PCSA: ``max_force / K_ref`` for the Christophy fascicles, with ``K_ref`` the specific
-  tension behind the reference forces (46 N/cm², methods §2.7 lists Christophy et al. 2012 among the
+  tension behind the reference forces (46 N/cm², Remus et al. 2023, §2.7 lists Christophy et al. 2012 among the
   46 N/cm² models); TA: ``data/transversus_abdominis.csv``;
 * ``F0_ref = PCSA · K`` (K = model specific tension, a calibration parameter, default 100 N/cm²);
 * Eq. 1 (Correa & Pandy 2011): ``F0 = F0_ref · (b / b_ref) · (l_ref^MT / l^MT)`` with b the target
@@ -13,7 +13,7 @@ Per fascicle:
   (``None``), the mass ratio is 1 and the table says so;
 * neutral fibre length ``l_f = fibreRatio · l^MT`` (fiberRatio = literature fascicle/MT-length ratio,
   the ``fiberRatio`` keyword of ``ChristophyMuscle.txt``); optimal fibre length ``l_opt = l_f · 2.8 µm / sarcomere length`` (sarcomere length
-  2.8 µm assumed optimal, methods §2.3; measured sarcomere lengths per group,
+  2.8 µm assumed optimal, Remus et al. 2023, §2.3; measured sarcomere lengths per group,
   ``data/muscle_sarcomere_lengths.csv``);
 * tendon slack length = tendon length at the neutral pose: ``l_ts = l^MT − l_f · cos(pennation)``.
 

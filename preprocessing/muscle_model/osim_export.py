@@ -186,7 +186,7 @@ def body_masses_for_export(target_meshes: Mapping, skeleton, thorax_com_m: np.nd
                              "target mesh, density 1500 kg/m3 (LSSBase.java, as the passive model)")
     th = skeleton["thorax"]
     J = th.inertia_diag_tgt()
-    com = np.asarray(thorax_com_m, float) * [1.0, 0.0, 1.0]   # the model is symmetric (methods §2.1): y = 0
+    com = np.asarray(thorax_com_m, float) * [1.0, 0.0, 1.0]   # the model is symmetric (Remus et al. 2023, §2.1): y = 0
     out["thorax"] = BodyMass("thorax", float(th.mass_kg), tuple(map(float, com)),
                              (*map(float, J), 0.0, 0.0, 0.0),
                              "placeholder: REF torso mass/inertia (reference subject, ArtiSynth LumbarSpineBaseDemo.makeThorax); "

@@ -177,9 +177,9 @@ def test_real_counts_symmetry_lengths(built):
     assert all(lref[f.name] > 0 for f in full if f.group != "TA")
 
 
-def test_real_thorax_substitute_matches_spec(built):
+def test_real_thorax_substitute_matches_an_independent_fit(built):
     (_, thorax, _, extras), _ = built
-    # trial fit with the recipe-A landmarks: s_h 1.139, s_v 1.166, rotation ≈ (0.1, -1.9, 1.2) deg, HH ≈ 2 mm
+    # values from an independent fit with the same recipe-A landmarks: s_h 1.139, s_v 1.166, rotation ≈ (0.1, -1.9, 1.2) deg, HH ≈ 2 mm
     assert abs(thorax.s_h - 1.139) < 0.02 and abs(thorax.s_v - 1.166) < 0.02
     assert np.all(np.abs(thorax.rotation_deg - [0.1, -1.9, 1.2]) < 1.0)
     assert max(thorax.residual_hh_m) < 0.005

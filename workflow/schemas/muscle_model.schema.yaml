@@ -1,7 +1,7 @@
 $schema: "https://json-schema.org/draft/2020-12/schema"
 description: >
   Section `muscle_model:` of config/config.yaml: completion of the registered muscle set,
-  transversus abdominis, musculotendon parameters (methods §2.3, Eq. 1) and outputs
+  transversus abdominis, musculotendon parameters (Remus et al. 2023, §2.3, Eq. 1) and outputs
   (docs/muscle_model.md). SI units unless the key names its unit.
 type: object
 additionalProperties: false
@@ -15,19 +15,19 @@ properties:
     minimum: 10
     maximum: 100
     default: 100
-    description: model specific muscle tension K (F0_ref = PCSA x K); chosen later by the calibration stage (methods §2.7 tests 46, 73, 100)
+    description: model specific muscle tension K (F0_ref = PCSA x K); chosen later by the calibration stage (Remus et al. 2023, §2.7 tests 46, 73, 100)
   reference_specific_tension_N_per_cm2:
     type: number
     minimum: 10
     maximum: 100
     default: 46
-    description: specific tension behind the reference max_force values (PCSA = max_force / this); methods §2.7 lists Christophy et al. 2012 with 46 N/cm2
+    description: specific tension behind the reference max_force values (PCSA = max_force / this); Remus et al. 2023, §2.7 lists Christophy et al. 2012 with 46 N/cm2
   optimal_sarcomere_length_um:
     type: number
     minimum: 2.0
     maximum: 3.5
     default: 2.8
-    description: sarcomere length taken as optimal (methods §2.3, 2.8 um)
+    description: sarcomere length taken as optimal (Remus et al. 2023, §2.3, 2.8 um)
   body_mass_kg:
     type: ["number", "null"]
     minimum: 30
