@@ -20,11 +20,15 @@ from pathlib import Path
 
 import numpy as np
 
-from preprocessing.core.errors import LSSInputError, parse_floats, parse_ints, read_lines
+from preprocessing.core.errors import (MAX_COORDINATE_M, LSSInputError, check_coordinates, check_last_line_complete,
+                                       parse_floats, parse_ints, read_lines)
 
 ELEM_COLUMNS = 14
 CELL_TYPES = {8: "hex8", 6: "wedge6"}
 CELL_NODES = {"hex8": 8, "wedge6": 6}
+#: tolerance between a .fiber file's stored total length and the polyline sum [m]. The files store
+#: the total rounded to 4–6 significant digits (e.g. "1.5395"), so 1e-4 m is the honest bound.
+FIBRE_LENGTH_TOL_M = 1e-4
 
 
 # ----------------------------------------------------------------------------------------------
@@ -84,11 +88,14 @@ class FibreFile:
 # readers
 # ----------------------------------------------------------------------------------------------
 def read_node_file(path: str | Path) -> NodeTable:
-    """Read an ANSYS ``.node`` list. Errors: short lines, non-numeric values, ids ≤ 0, duplicate ids."""
+    """Read an ANSYS ``.node`` list. Errors: short lines, non-numeric values, ids ≤ 0, duplicate ids,
+    coordinates not finite or beyond the model's size (|x| > MAX_COORDINATE_M), a file cut inside its last value."""
     path = Path(path)
     ids, xyz, nums = [], [], []
     seen: dict[int, int] = {}
-    for line in read_lines(path):
+    lines = read_lines(path)
+    check_last_line_complete(lines)
+    for line in lines:
         toks = line.text.split()
         if not toks:
             continue
@@ -96,6 +103,7 @@ def read_node_file(path: str | Path) -> NodeTable:
             raise line.error(f"{len(toks)} columns", expected="'id x y z' (4 columns)")
         (i,) = parse_ints(line, toks[:1], "an integer node id")
         x = parse_floats(line, toks[1:4], "coordinates x y z in m")
+        check_coordinates(line, x, "node coordinate")
         if i <= 0:
             raise line.error(f"node id {i}", expected="a positive node id")
         if i in seen:
@@ -107,9 +115,6 @@ def read_node_file(path: str | Path) -> NodeTable:
     if not ids:
         raise LSSInputError(path, "no nodes", expected="at least one 'id x y z' line")
     coords = np.asarray(xyz, dtype=float)
-    if not np.all(np.isfinite(coords)):
-        k = int(np.flatnonzero(~np.isfinite(coords).all(axis=1))[0])
-        raise LSSInputError(path, "non-finite coordinate", line=nums[k], expected="finite x y z")
     return NodeTable(np.asarray(ids, dtype=np.int64), coords, np.asarray(nums), str(path))
 
 
@@ -119,7 +124,9 @@ def read_elem_file(path: str | Path) -> ElemTable:
     eids, conn, nums = [], [], []
     cell_type = None
     seen: dict[int, int] = {}
-    for line in read_lines(path):
+    lines = read_lines(path)
+    check_last_line_complete(lines)
+    for line in lines:
         toks = line.text.split()
         if not toks:
             continue
@@ -163,7 +170,9 @@ def read_id_list(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     path = Path(path)
     ids, nums = [], []
     seen: dict[int, int] = {}
-    for line in read_lines(path):
+    lines = read_lines(path)
+    check_last_line_complete(lines)
+    for line in lines:
         for v in parse_ints(line, line.text.split(), "integer node ids"):
             if v <= 0:
                 raise line.error(f"node id {v}", expected="a positive node id")
@@ -187,11 +196,14 @@ def read_node_set(path: str | Path, nodes: NodeTable | FEPart | None = None) -> 
 
 def read_fibre_file(path: str | Path, nodes: NodeTable | FEPart | None = None,
                     points_per_fibre: int | None = 7) -> FibreFile:
-    """Read a ``.fiber`` file (count, strands, ``end``, summed length [m]); ids checked against ``nodes``."""
+    """Read a ``.fiber`` file (count, strands, ``end``, summed length [m]).
+
+    With ``nodes``, the ids are checked against them and the stored summed length against the
+    polyline lengths of the strands (within FIBRE_LENGTH_TOL_M; this also catches a file cut inside
+    its last value). A strand listed twice is an error (it would double that fibre's stiffness).
+    """
     path = Path(path)
     lines = [ln for ln in read_lines(path) if ln.text.strip()]
-    if not lines:
-        raise LSSInputError(path, "empty file", expected="a fibre count on line 1")
     head = lines[0]
     toks = head.text.split()
     if len(toks) != 1:
@@ -208,8 +220,13 @@ def read_fibre_file(path: str | Path, nodes: NodeTable | FEPart | None = None,
         raise LSSInputError(path, f"{end_at} fibre lines before 'end' but the header (line {head.number}) says {count}",
                             line=where, expected=f"{count} fibre lines")
     strands = []
+    first_of: dict[tuple[int, ...], int] = {}
     for ln in body[:count]:
         ids = parse_ints(ln, ln.text.replace(",", " ").split(), "integer node ids")
+        key = tuple(ids)
+        if key in first_of:
+            raise ln.error(f"duplicate fibre: the same node ids as line {first_of[key]}", expected="each fibre once")
+        first_of[key] = ln.number
         if points_per_fibre is not None and len(ids) != points_per_fibre:
             raise ln.error(f"fibre with {len(ids)} points", expected=f"{points_per_fibre} node ids (one per axial layer)")
         if strands and len(ids) != len(strands[0]):
@@ -224,12 +241,18 @@ def read_fibre_file(path: str | Path, nodes: NodeTable | FEPart | None = None,
     if len(ltoks) != 1:
         raise rest[0].error(f"{len(ltoks)} values", expected="one number (summed fibre length in m)")
     (total,) = parse_floats(rest[0], ltoks, "the summed fibre length in m")
-    if not total > 0:
-        raise rest[0].error(f"summed length {total}", expected="a positive length in m")
+    rest[0].check(total, "summed fibre length", lo=0.0, lo_open=True, hi=count * 2 * MAX_COORDINATE_M, unit="m")
     arr = np.asarray(strands, dtype=np.int64)
     if nodes is not None:
         line_of = np.repeat([ln.number for ln in body[:count]], arr.shape[1])
         _check_ids(path, arr.ravel(), line_of, nodes)
+        known, coords = (nodes.node_ids, nodes.coords) if isinstance(nodes, FEPart) else (nodes.ids, nodes.coords)
+        pts = coords[_lookup(known, arr)]
+        polyline = float(np.linalg.norm(np.diff(pts, axis=1), axis=2).sum())
+        if abs(polyline - total) > FIBRE_LENGTH_TOL_M:
+            raise rest[0].error(f"stored summed length {total} m but the fibres sum to {polyline:.6f} m",
+                                expected=f"the summed fibre length within {FIBRE_LENGTH_TOL_M:g} m (a cut file "
+                                         "or a changed strand shows here)")
     return FibreFile(arr, float(total), str(path))
 
 

@@ -12,10 +12,15 @@ from pathlib import Path
 
 import numpy as np
 
-from preprocessing.core.errors import LSSInputError, parse_floats, read_lines
+import re
+
+from preprocessing.core.errors import LSSInputError, check_last_line_complete, parse_floats, read_lines
 
 REGIONS = ("main", "dorsal", "lateral")
 TABLE_LEVEL = "L45"   # the only tables in the data; used for all discs
+#: Ranges of the entries: the tables span strain -1..100 (guard points) and stress 0..74.5 MPa.
+STRAIN_RANGE = (-1.0, 1e3)
+MAX_STRESS_PA = 1e10
 
 
 @dataclass(frozen=True, eq=False)
@@ -39,12 +44,16 @@ def read_stress_strain_table(path: str | Path, name: str | None = None) -> Stres
     """Read one ``strain,stress`` table; errors name file and line."""
     path = Path(path)
     strain, stress, nums = [], [], []
-    for line in read_lines(path):
+    lines = read_lines(path)
+    check_last_line_complete(lines, lambda t: [x for x in re.split(r"[,\s]+", t.strip()) if x])
+    for line in lines:
         for tok in line.text.split():
             parts = tok.split(",")
             if len(parts) != 2 or not parts[0] or not parts[1]:
                 raise line.error(f"entry {tok!r}", expected="'strain,stress' (strain in m/m, stress in Pa)")
             e, s = parse_floats(line, parts, "numbers 'strain,stress'")
+            line.check(e, "strain", lo=STRAIN_RANGE[0], hi=STRAIN_RANGE[1], unit="m/m")
+            line.check(s, "stress", lo=0.0, hi=MAX_STRESS_PA, unit="Pa")
             strain.append(e)
             stress.append(s)
             nums.append(line.number)

@@ -20,7 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from preprocessing.core.errors import LSSInputError, SourceLine, parse_floats, parse_ints, read_lines
+from preprocessing.core.errors import (MAX_COORDINATE_M, LSSInputError, SourceLine, check_coordinates,
+                                       check_last_line_complete, parse_floats, parse_ints, read_lines)
 
 LEVELS = ("L12", "L23", "L34", "L45", "L51")
 LEVEL_BODIES = {"L12": ("L1", "L2"), "L23": ("L2", "L3"), "L34": ("L3", "L4"), "L45": ("L4", "L5"),
@@ -28,6 +29,12 @@ LEVEL_BODIES = {"L12": ("L1", "L2"), "L23": ("L2", "L3"), "L34": ("L3", "L4"), "
 AS_NAMES = ("CL_R", "CL_L", "LF", "ISL", "SSL", "ITL_R", "ITL_L")
 MP_NAMES = ("ALL", "PLL")
 _NAME_RE = re.compile(r"^(L\d\d)_([A-Za-z_]+)$")
+#: Ranges of the UW material fields (``name, eps_r, eps_t, k, A``). l0 = L (1 + eps_r) > 0 needs eps_r > -1;
+#: the files hold eps_r -0.08..0.55, eps_t 0.05..0.95, k 2.5..582 N, A 12..75 mm^2 (measured on all levels).
+EPS_R_RANGE = (-1.0, 2.0)           # open at -1
+EPS_T_RANGE = (0.0, 2.0)            # open at 0
+K_MAX_N = 1e5                       # force per unit strain of one spring/strand, > 0
+AREA_MAX_MM2 = 1e4
 
 
 # ----------------------------------------------------------------------------------------------
@@ -115,7 +122,9 @@ def _fields(line: SourceLine) -> list[str]:
 
 
 def _content(path: Path) -> list[SourceLine]:
-    return [ln for ln in read_lines(path) if ln.text.strip()]
+    lines = read_lines(path)
+    check_last_line_complete(lines, _fields)
+    return [ln for ln in lines if ln.text.strip()]
 
 
 def _level_of(path: Path, level: str | None) -> str:
@@ -198,12 +207,14 @@ def read_as_lig(path: str | Path, level: str | None = None) -> list[ASGeometry]:
     out = []
     for lv, short, head, f, data in _read_blocks(path, level, AS_NAMES, "nSprings"):
         (lsum,) = parse_floats(head, f[2:3], "the summed length in m")
+        head.check(lsum, "lengthSum", lo=0.0, hi=n * 2 * MAX_COORDINATE_M, unit="m")
         pts = []
         for d in data:
             v = _fields(d)
             if len(v) != 6:
                 raise d.error(f"{len(v)} values", expected="6 coordinates 'x1,y1,z1, x2,y2,z2' in m")
             pts.append(parse_floats(d, v, "coordinates in m"))
+            check_coordinates(d, pts[-1], "ligament point coordinate")
         P = np.asarray(pts, dtype=float)
         out.append(ASGeometry(lv, short, P[:, :3].copy(), P[:, 3:].copy(), lsum, head.number, str(path)))
     return out
@@ -223,6 +234,7 @@ def read_mp_lig(path: str | Path, level: str | None = None) -> list[MPGeometry]:
             if len(v) != 3 * npts:
                 raise d.error(f"{len(v)} values", expected=f"{3 * npts} coordinates ({npts} points x,y,z) in m")
             strands.append(parse_floats(d, v, "coordinates in m"))
+            check_coordinates(d, strands[-1], "ligament point coordinate")
         out.append(MPGeometry(lv, short, np.asarray(strands, dtype=float).reshape(len(data), npts, 3),
                               head.number, str(path)))
     return out
@@ -239,15 +251,22 @@ def read_uwmat(path: str | Path) -> list[UWMaterial]:
         raise LSSInputError(path, f"{len(rows)} material lines but line {lines[0].number} says {n}", line=where,
                             expected=f"{n} material lines")
     out = []
+    first_of: dict[str, int] = {}
     for r in rows:
         f = _fields(r)
         if len(f) != 5:
             raise r.error(f"{len(f)} fields", expected="'name, eps_r, eps_t, k, A' (5 fields)")
         if _NAME_RE.match(f[0]) is None:
             raise r.error(f"material name {f[0]!r}", expected="'Lxx_<ligament>'")
+        if f[0] in first_of:
+            raise r.error(f"material {f[0]!r} appears twice (first on line {first_of[f[0]]})",
+                          expected="each ligament's material once")
+        first_of[f[0]] = r.number
         eps_r, eps_t, k, a = parse_floats(r, f[1:], "numbers eps_r, eps_t, k [N], A [mm^2]")
-        if not (k >= 0 and a >= 0 and eps_t > 0):
-            raise r.error(f"eps_t={eps_t}, k={k}, A={a}", expected="eps_t > 0, k >= 0, A >= 0")
+        r.check(eps_r, "eps_r", lo=EPS_R_RANGE[0], lo_open=True, hi=EPS_R_RANGE[1], unit="(reference strain)")
+        r.check(eps_t, "eps_t", lo=EPS_T_RANGE[0], lo_open=True, hi=EPS_T_RANGE[1], unit="(transition strain)")
+        r.check(k, "k", lo=0.0, lo_open=True, hi=K_MAX_N, unit="N (stiffness per unit strain)")
+        r.check(a, "A", lo=0.0, hi=AREA_MAX_MM2, unit="mm^2")
         out.append(UWMaterial(f[0], eps_r, eps_t, k, a * 1e-6, r.number, str(path)))
     return out
 

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from preprocessing.core.errors import LSSInputError
-from preprocessing.passive.fe_io import FEPart, _lookup, element_volumes, read_fe_part, read_fibre_file, read_node_set
+from preprocessing.passive.fe_io import FIBRE_LENGTH_TOL_M, FEPart, _lookup, element_volumes, read_fe_part, read_fibre_file, read_node_set
 from preprocessing.passive.fibre_tables import StressStrainTable, load_fibre_tables
 from preprocessing.passive.ligament_io import (LEVEL_BODIES, LEVELS, MultiPointLigament, TwoPointLigament, load_mp_geometry,
                           load_two_point_ligaments)
@@ -47,9 +47,6 @@ SHARED_NODE_TOL_M = 1e-9
 COINCIDENT_TOL_M = 1e-9
 #: MP interior point → AN node search radius [m] (``MyImportFunctions.java``)
 MP_NODE_TOL_M = 1e-3
-#: tolerance between a .fiber file's stored total length and the polyline sum [m]. The files store
-#: the total rounded to 4–6 significant digits (e.g. "1.5395"), so 1e-4 m is the honest bound.
-FIBRE_LENGTH_TOL_M = 1e-4
 
 FE_DIR = Path("FE") / "LSS_20200529"
 FACET_DIR = Path("FE") / "LSS_Facets"
