@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from preprocessing.core.errors import LSSInputError, SourceLine, read_lines
+from preprocessing.core.errors import MAX_COORDINATE_M, LSSInputError, SourceLine, check_coordinates, read_lines, read_text
 
 log = logging.getLogger(__name__)
 
@@ -173,12 +173,22 @@ def read_obj(path: str | Path, name: str | None = None, merge_tol: float | None 
     that become degenerate. ``allow_polygons``: fan-triangulate faces with more than 3 corners
     (corner 0, i, i+1; meant for convex polygons such as the quads of the Christophy ``sacrum.obj``);
     by default they are an error (the VHP files are all triangles). Raises :class:`LSSInputError` (file + line) for unknown keywords, wrong
-    value counts, non-numeric values, out-of-range indices and non-triangular faces.
+    value counts, non-numeric values, out-of-range indices, non-triangular faces, vertex coordinates that are
+    not finite or beyond the model's size (|x| > MAX_COORDINATE_M), non-finite normals, and duplicate faces.
+
+    A face repeating the corners of an earlier face (in either winding) is an error, not a warning: no
+    file of the models has one (checked on all of them), and a doubled triangle makes a closed surface
+    non-manifold and double-counts its area in contact and containment. A file that does not end with a
+    newline is read, with a warning naming its last line (an OBJ cut inside its last index still parses).
     """
     path = Path(path)
-    parsed = _parse_obj_fast(_raw_lines(path))
-    if parsed is None:          # anything unusual: the validating parser (raises with file + line)
+    raw = _raw_lines(path)
+    parsed = _parse_obj_fast(raw)
+    if parsed is None or not _plausible(parsed):   # anything unusual: the validating parser (raises with file + line)
         parsed = _parse_obj_checked(path, read_lines(path), allow_polygons)
+    if raw and raw[-1].strip():
+        log.warning("%s, line %d: the file does not end with a newline; it may be cut inside its last record",
+                    path, len(raw))
     V, F, N, NI, n_poly = parsed
     fn = None
     if NI is not None:
@@ -225,6 +235,7 @@ def _parse_obj_checked(path: Path, lines: list[SourceLine], allow_polygons: bool
     normals: list[list[float]] = []
     n_tex = 0
     faces: list[tuple[int, int, int]] = []
+    face_line: dict[tuple[int, ...], int] = {}
     face_nidx: list[tuple[int, int, int] | None] = []
     n_poly = 0
     for line in lines:
@@ -238,9 +249,12 @@ def _parse_obj_checked(path: Path, lines: list[SourceLine], allow_polygons: bool
             vals = _floats(line, toks[1:], 3, 6, "v")
             if len(vals) == 5:
                 raise line.error("5 values after 'v'", expected="x y z [w] or x y z r g b")
+            check_coordinates(line, vals[:3], "vertex coordinate")
             verts.append(vals[:3])
         elif kw == "vn":
             normals.append(_floats(line, toks[1:], 3, 3, "vn"))
+            for v in normals[-1]:
+                line.check(v, "normal component")
         elif kw == "vt":
             _floats(line, toks[1:], 1, 3, "vt")
             n_tex += 1
@@ -261,6 +275,11 @@ def _parse_obj_checked(path: Path, lines: list[SourceLine], allow_polygons: bool
             if ni and len(ni) != 3:
                 raise line.error("normals given for only some corners", expected="a normal for every corner or none")
             n_poly += len(vi) > 3
+            key = tuple(sorted(vi))
+            if key in face_line:
+                raise line.error(f"duplicate face: the corners of the face on line {face_line[key]}",
+                                 expected="each face once (a repeated triangle makes the surface non-manifold)")
+            face_line[key] = line.number
             for j in range(1, len(vi) - 1):          # fan (a single triangle for 3 corners)
                 faces.append((vi[0], vi[j], vi[j + 1]))
                 face_nidx.append((ni[0], ni[j], ni[j + 1]) if ni else None)
@@ -281,14 +300,18 @@ def _parse_obj_checked(path: Path, lines: list[SourceLine], allow_polygons: bool
 def _raw_lines(path: Path) -> list[str]:
     """Lines as :func:`read_lines` splits them (LF, trailing CR removed), without SourceLine objects."""
     try:
-        raw = path.read_bytes()
+        path.stat()
     except OSError:
         return []                       # the checked parser reports the problem
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError:
-        text = raw.decode("latin-1")
-    return [t.rstrip("\r") for t in text.split("\n")]
+    return [t.rstrip("\r") for t in read_text(path).split("\n")]
+
+
+def _plausible(parsed) -> bool:
+    """Fast-parsed arrays pass the value checks of the validating parser (else it reports the line)."""
+    V, F, N, NI, _ = parsed
+    if not (np.all(np.isfinite(V)) and np.all(np.abs(V) <= MAX_COORDINATE_M) and np.all(np.isfinite(N))):
+        return False
+    return len(np.unique(np.sort(F, axis=1), axis=0)) == len(F)
 
 
 def _parse_obj_fast(lines: list[str]):

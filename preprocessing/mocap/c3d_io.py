@@ -9,8 +9,13 @@ File layout of a cohort folder::
 
 Validation (each failure raises :class:`~preprocessing.core.errors.LSSInputError` naming file and item):
 
-* file unreadable / not C3D; point rate missing or <= 0;
-* a marker of :data:`~preprocessing.mocap.markers.MARKER_NAMES` missing from ``POINT:LABELS``;
+* file missing, empty, unreadable / not C3D; point rate missing or <= 0;
+* a file shorter than its header declares (``POINT:DATA_START``, ``POINT:FRAMES``, points and analog
+  channels per frame): a cut file is an error, never a shorter recording;
+* a marker of :data:`~preprocessing.mocap.markers.MARKER_NAMES` missing from ``POINT:LABELS``, or a
+  label given twice;
+* an infinite coordinate, or one beyond ``MAX_LAB_COORDINATE_M`` from the lab origin (a spike), names
+  marker and frame (NaN or a negative residual is the C3D gap convention, see below);
 * ``POINT:UNITS`` not one of mm / cm / m, or positions inconsistent with the declared unit (the
   side of the CS1 triangle must be 60 mm within +-50 %: catches files written in metres but declared
   as mm and vice versa);
@@ -22,6 +27,7 @@ Validation (each failure raises :class:`~preprocessing.core.errors.LSSInputError
 from __future__ import annotations
 
 import csv
+import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping, Sequence
@@ -30,11 +36,20 @@ import numpy as np
 
 from preprocessing.core.errors import LSSInputError
 from preprocessing.core.fileio import atomic_path
+from preprocessing.core.tables import Column, TableSchema, read_table
 
 from preprocessing.mocap.markers import MARKER_NAMES, MOVEMENTS, THORAX_CLUSTER, TRIANGLE_SIDE_M
 
 UNIT_TO_M = {"mm": 1e-3, "cm": 1e-2, "m": 1.0}
 SIDECAR_COLUMNS = ("subject", "age_years", "height_m", "mass_kg", "synthetic")
+#: The sidecar's schema: one row per subject (unique), adult body data in plausible human ranges.
+SIDECAR_SCHEMA = TableSchema("subject sidecar", (
+    Column("subject", unique=True), Column("age_years", "float", min=0.0, max=120.0, unit="years"),
+    Column("height_m", "float", min=0.5, max=2.5, unit="m"),
+    Column("mass_kg", "float", min=0.0, max=300.0, min_open=True, unit="kg"), Column("synthetic", "bool01")))
+#: Bound on marker coordinates [m]: a motion-capture volume is a few metres across; a sample further than
+#: this from the lab origin is a spike or a unit error.
+MAX_LAB_COORDINATE_M = 10.0
 
 
 @dataclass(frozen=True)
@@ -68,8 +83,24 @@ def write_c3d(path: str | Path, positions_m: np.ndarray, labels: Sequence[str], 
     import ezc3d
 
     pos = np.asarray(positions_m, float)
-    if pos.ndim != 3 or pos.shape[2] != 3 or pos.shape[1] != len(labels):
-        raise ValueError("positions must be (n_frames, n_markers, 3) matching labels")
+    if pos.ndim != 3 or pos.shape[2] != 3 or pos.shape[1] != len(labels) or pos.shape[0] == 0:
+        raise LSSInputError(path, f"positions of shape {pos.shape} for {len(labels)} labels", location="positions_m",
+                            expected="(n_frames >= 1, n_markers, 3) matching the labels")
+    # ezc3d aborts the interpreter on some invalid headers: validate everything before building the file
+    if not (np.isfinite(rate_hz) and rate_hz > 0):
+        raise LSSInputError(path, f"point rate {rate_hz!r} Hz", location="rate_hz", expected="a finite rate > 0 Hz")
+    if units not in UNIT_TO_M:
+        raise LSSInputError(path, f"unit {units!r}", location="units", expected="one of mm, cm, m")
+    bad = [str(x) for x in labels if not isinstance(x, str) or not x.strip()]
+    if bad or len(set(labels)) != len(labels):
+        dup = sorted({x for x in labels if list(labels).count(x) > 1})
+        raise LSSInputError(path, f"marker labels {bad} empty" if bad else f"duplicate marker label(s) {dup}",
+                            location="labels",
+                            expected="unique, non-empty marker labels")
+    if np.any(np.isinf(pos)) or np.nanmax(np.abs(pos), initial=0.0) > MAX_LAB_COORDINATE_M:
+        raise LSSInputError(path, "infinite or absurd marker position", location="positions_m",
+                            expected=f"finite positions within {MAX_LAB_COORDINATE_M:g} m of the lab origin "
+                                     "(NaN marks a gap)")
     c = ezc3d.c3d()
     c["parameters"]["POINT"]["RATE"]["value"] = np.array([float(rate_hz)])
     c["parameters"]["POINT"]["LABELS"]["value"] = tuple(labels)
@@ -126,13 +157,26 @@ def read_c3d(path: str | Path, *, required: Sequence[str] = MARKER_NAMES, max_ga
     path = Path(path)
     if not path.is_file():
         raise LSSInputError(path, "file not found", expected="a C3D file")
+    size = path.stat().st_size
+    if size < 512:
+        raise LSSInputError(path, "empty file" if size == 0 else f"{size} bytes, shorter than a C3D header",
+                            expected="a C3D file (512-byte header, parameters, data)")
+    head = path.read_bytes()[:2]
+    if head[1] != 0x50:
+        raise LSSInputError(path, f"first bytes {head.hex()} are not a C3D header", location="header byte 2",
+                            expected="a C3D file (byte 2 = 0x50)")
     try:
         c = ezc3d.c3d(str(path))
     except Exception as exc:  # ezc3d raises RuntimeError/IOError types
         raise LSSInputError(path, f"not a readable C3D file ({exc})", expected="a C3D file") from None
     params = c["parameters"]
     point = params.get("POINT", {})
+    _check_complete(path, size, c)
     labels = tuple(str(s).strip() for s in point.get("LABELS", {}).get("value", []))
+    dups = sorted({x for x in labels if labels.count(x) > 1})
+    if dups:
+        raise LSSInputError(path, f"duplicate marker label(s) {', '.join(dups)}", location="POINT:LABELS",
+                            expected="each marker label once")
     missing = [m for m in required if m not in labels]
     if missing:
         raise LSSInputError(path, f"marker(s) missing: {', '.join(missing)}", location="POINT:LABELS",
@@ -149,7 +193,15 @@ def read_c3d(path: str | Path, *, required: Sequence[str] = MARKER_NAMES, max_ga
     pts = np.asarray(c["data"]["points"], float)
     res = np.asarray(c["data"]["meta_points"]["residuals"], float)[0]
     xyz = np.transpose(pts[:3], (2, 1, 0)) * UNIT_TO_M[units]          # (frames, markers, 3) [m]
-    xyz[np.transpose(res, (1, 0)) < 0] = np.nan
+    gap = np.transpose(res, (1, 0)) < 0
+    absurd = (np.isinf(xyz) | (np.abs(np.nan_to_num(xyz, nan=0.0)) > MAX_LAB_COORDINATE_M)).any(axis=2) & ~gap
+    if absurd.any():
+        f, m = (int(v[0]) for v in np.nonzero(absurd))
+        raise LSSInputError(path, f"position {xyz[f, m].tolist()} m ({int(absurd.sum())} such sample(s))",
+                            location=f"marker {labels[m]}, frame {f + 1} (1-based)",
+                            expected=f"finite positions within {MAX_LAB_COORDINATE_M:g} m of the lab origin "
+                                     "(a gap is NaN or a negative residual)")
+    xyz[gap] = np.nan
     idx = [labels.index(m) for m in required]
     xyz = xyz[:, idx, :]
     req = tuple(required)
@@ -177,6 +229,34 @@ def read_c3d(path: str | Path, *, required: Sequence[str] = MARKER_NAMES, max_ga
                      positions=xyz, synthetic=synthetic, filled_frames=filled)
 
 
+def _check_complete(path: Path, size: int, c) -> None:
+    """The file holds all frames its 512-byte header declares.
+
+    ezc3d returns the frames present (and rewrites ``POINT:FRAMES`` to match), so the declared count is
+    read from the header itself (C3D format: words 2-5 = points, analog values per frame, first and
+    last frame; word 9 = data start block; byte order from the processor byte of the parameter section).
+    """
+    with open(path, "rb") as fh:
+        header = fh.read(512)
+        fh.seek((header[0] - 1) * 512 + 3)
+        proc = fh.read(1)
+    endian = ">" if proc == b"\x56" else "<"           # 86 = MIPS (big-endian); 84 Intel / 85 DEC
+    n_points, analog_values, first, last = struct.unpack(endian + "4H", header[2:10])
+    (start,) = struct.unpack(endian + "H", header[16:18])
+    scale = c["parameters"].get("POINT", {}).get("SCALE", {}).get("value", [-1.0])
+    bytes_per_value = 4 if float(scale[0]) < 0 else 2
+    frames = last - first + 1
+    frame_bytes = (4 * n_points + analog_values) * bytes_per_value
+    if frames <= 0 or start < 1 or frame_bytes == 0 or last == 0xFFFF:
+        return
+    need = (start - 1) * 512 + frames * frame_bytes
+    if size < need:
+        complete = max(0, (size - (start - 1) * 512) // frame_bytes)
+        raise LSSInputError(path, f"the file has {size} bytes but its header declares {frames} frames ({need} bytes): "
+                                  f"cut after frame {complete}", location="header / data",
+                            expected="a complete C3D file (the whole recording)")
+
+
 # --------------------------------------------------------------------------------------------- sidecar
 @dataclass(frozen=True)
 class Subject:
@@ -199,32 +279,12 @@ def write_sidecar(path: str | Path, subjects: Sequence[Subject]) -> Path:
 
 
 def read_sidecar(path: str | Path) -> list[Subject]:
+    """Read ``subjects.csv`` (:data:`SIDECAR_SCHEMA`: unique subjects, ranges per field)."""
     path = Path(path)
     if not path.is_file():
         raise LSSInputError(path, "subject sidecar not found", expected="subjects.csv")
-    with open(path, newline="") as fh:
-        rows = list(csv.reader(fh))
-    if not rows or tuple(c.strip() for c in rows[0]) != SIDECAR_COLUMNS:
-        raise LSSInputError(path, "bad header", line=1, expected=",".join(SIDECAR_COLUMNS))
-    out = []
-    for ln, r in enumerate(rows[1:], start=2):
-        if not r or not "".join(r).strip():
-            continue
-        if len(r) != len(SIDECAR_COLUMNS):
-            raise LSSInputError(path, f"{len(r)} fields", line=ln, expected=f"{len(SIDECAR_COLUMNS)} fields")
-        try:
-            age, h, m = float(r[1]), float(r[2]), float(r[3])
-            syn = bool(int(r[4]))
-        except ValueError:
-            raise LSSInputError(path, "non-numeric field", line=ln,
-                                expected="age_years, height_m, mass_kg numbers and synthetic 0/1") from None
-        if not (0.5 < h < 2.5):
-            raise LSSInputError(path, f"height {h} m out of range", line=ln, location="height_m",
-                                expected="metres, 0.5-2.5")
-        out.append(Subject(r[0].strip(), age, h, m, syn))
-    if not out:
-        raise LSSInputError(path, "no subjects", expected="at least one subject row")
-    return out
+    table = read_table(path, SIDECAR_SCHEMA)
+    return [Subject(r["subject"], r["age_years"], r["height_m"], r["mass_kg"], r["synthetic"]) for _, r in table]
 
 
 def cohort_files(folder: str | Path, subjects: Sequence[Subject]) -> dict[tuple[str, str], Path]:

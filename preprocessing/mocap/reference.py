@@ -20,6 +20,7 @@ import numpy as np
 
 from preprocessing.core.errors import LSSInputError
 from preprocessing.core.fileio import atomic_path, write_json
+from preprocessing.core.tables import Column, TableSchema, read_table
 
 from preprocessing.mocap.c3d_io import cohort_files, read_c3d, read_sidecar
 from preprocessing.mocap.dtw import dtw_reference
@@ -139,24 +140,21 @@ REFERENCE_COLUMNS = ["cohort", "direction", "coordinate", "tau", "reference_mm",
                      "alpha_y_deg", "alpha_z_deg", "polynomial_mm"]
 
 
+#: Schema of ``reference_curves.csv`` (one row per cohort, direction, coordinate and tau).
+REFERENCE_SCHEMA = TableSchema("reference curve table", (
+    Column("cohort"), Column("direction"), Column("coordinate"), Column("tau", "float", min=0.0, max=1.0),
+    *(Column(c, "float", min=-1e4, max=1e4, unit="mm" if c.endswith("_mm") else "deg") for c in REFERENCE_COLUMNS[4:])),
+    unique_together=(("cohort", "direction", "coordinate", "tau"),))
+
+
 def read_reference_csv(path: str | Path) -> dict[tuple[str, str], dict[str, np.ndarray]]:
     """Read ``reference_curves.csv`` back: (direction, coordinate) -> tau, reference_mm, alpha_ref_deg, polynomial_mm."""
     path = Path(path)
     cols = REFERENCE_COLUMNS
-    with open(path, newline="") as fh:
-        rows = list(csv.reader(fh))
-    if not rows or rows[0] != cols:
-        raise LSSInputError(path, "bad header", line=1, expected=",".join(cols))
     data: dict[tuple[str, str], dict[str, list]] = {}
-    for ln, r in enumerate(rows[1:], start=2):
-        if len(r) != len(cols):
-            raise LSSInputError(path, f"{len(r)} fields", line=ln, expected=f"{len(cols)} fields")
-        key = (r[1], r[2])
-        dd = data.setdefault(key, {c: [] for c in cols[3:]})
-        dd["cohort"] = r[0]
-        try:
-            for j, c in enumerate(cols[3:], start=3):
-                dd[c].append(float(r[j]))
-        except ValueError:
-            raise LSSInputError(path, "non-numeric value", line=ln, expected="numbers") from None
+    for _, r in read_table(path, REFERENCE_SCHEMA):
+        dd = data.setdefault((r["direction"], r["coordinate"]), {c: [] for c in cols[3:]})
+        dd["cohort"] = r["cohort"]
+        for c in cols[3:]:
+            dd[c].append(r[c])
     return {k: {c: (np.array(v) if c != "cohort" else v) for c, v in d.items()} for k, d in data.items()}

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from preprocessing.core.errors import LSSInputError, SourceLine, parse_floats, parse_ints, read_lines
+from preprocessing.core.errors import LSSInputError, SourceLine, check_coordinates, parse_floats, parse_ints, read_lines
 from preprocessing.muscles.muscle_set import (MIRROR_BODY, REFERENCE_TO_PROJECT_BODY, Fascicle, MuscleSet, PathPoint, Quantity,
                       WrapRef, point_kinds, strip_side)
 from preprocessing.muscles.reference_skeleton import load_reference_bodies
@@ -51,6 +51,28 @@ SCALAR_KEYWORDS: dict[str, tuple[str, str]] = {
     "Flen": ("1", "float"),
     "muscle_model": ("index", "int"),
     "fiberRatio": ("1", "float"),
+}
+#: Physical ranges of the scalar keywords: (lo, lo_open, hi, hi_open). The file holds max_force 4.7-263 N,
+#: optimal_fiber_length 0.015-0.43 m, tendon_slack_length 0.001-0.26 m, pennation 0-13.8 deg, fiberRatio
+#: 0.254-1 and one value for each of the other keywords (measured on ChristophyMuscle.txt).
+SCALAR_RANGES: dict[str, tuple[float, bool, float, bool]] = {
+    "max_force": (0.0, True, 1e5, True),
+    "optimal_fiber_length": (0.0, True, 1.0, True),
+    "tendon_slack_length": (0.0, False, 1.0, True),
+    "pennation_angle": (0.0, False, 90.0, True),
+    "activation_time_constant": (0.0, True, 1.0, False),
+    "deactivation_time_constant": (0.0, True, 1.0, False),
+    "Vmax": (0.0, True, 100.0, False),
+    "Vmax0": (0.0, True, 100.0, False),
+    "FmaxTendonStrain": (0.0, True, 1.0, False),
+    "FmaxMuscleStrain": (0.0, True, 10.0, False),
+    "KshapeActive": (0.0, True, 100.0, False),
+    "KshapePassive": (0.0, True, 100.0, False),
+    "damping": (0.0, False, 10.0, False),
+    "Af": (0.0, True, 10.0, False),
+    "Flen": (1.0, False, 10.0, False),
+    "muscle_model": (0.0, False, 100.0, False),
+    "fiberRatio": (0.0, True, 1.0, False),
 }
 # keywords that become typed Fascicle fields; the rest go to Fascicle.raw
 _TYPED = {"max_force", "optimal_fiber_length", "tendon_slack_length", "pennation_angle", "fiberRatio"}
@@ -114,8 +136,7 @@ def _parse_blocks(path: Path) -> list[_Block]:
             if len(tok) != 5 or tok[3] != "segment":
                 raise ln.error(f"bad point line {ln.text.strip()!r}", expected="'<x> <y> <z> segment <BODY>'")
             xyz = np.array(parse_floats(ln, tok[:3], "three coordinates in metres"))
-            if not np.all(np.isfinite(xyz)):
-                raise ln.error("non-finite coordinate", expected="finite coordinates")
+            check_coordinates(ln, xyz, "path point coordinate")
             if tok[4] not in REFERENCE_TO_PROJECT_BODY:
                 raise ln.error(f"unknown segment {tok[4]!r}", expected=f"one of {sorted(REFERENCE_TO_PROJECT_BODY)}")
             cur.points.append((xyz, tok[4], ln))
@@ -161,12 +182,11 @@ def _parse_blocks(path: Path) -> list[_Block]:
             if key in cur.scalars:
                 raise ln.error(f"duplicate {key} in muscle {cur.name!r}", expected="each keyword once")
             if kind == "int":
-                cur.scalars[key] = float(parse_ints(ln, tok[1:], f"an integer ({unit})")[0])
+                v = float(parse_ints(ln, tok[1:], f"an integer ({unit})")[0])
             else:
                 v = parse_floats(ln, tok[1:], f"a number in {unit}")[0]
-                if not math.isfinite(v):
-                    raise ln.error(f"non-finite {key}", expected=f"a finite number in {unit}")
-                cur.scalars[key] = v
+            lo, lo_open, hi, hi_open = SCALAR_RANGES[key]
+            cur.scalars[key] = ln.check(v, key, lo=lo, lo_open=lo_open, hi=hi, hi_open=hi_open, unit=unit)
         else:
             raise ln.error(f"unknown keyword {key!r} in muscle {cur.name!r}",
                            expected="a ChristophyMuscle.txt keyword (points, groups, wrapobject, parameters, endmuscle)")
@@ -217,10 +237,12 @@ def read_christophy_muscles(path: str | Path, correct_sides: bool = True) -> Mus
     """Parse ``ChristophyMuscle.txt`` into a reference-segment-frame :class:`MuscleSet` (see module doc)."""
     path = Path(path)
     blocks = _parse_blocks(path)
-    names = [b.name for b in blocks]
+    first_of: dict[str, int] = {}
     for b in blocks:
-        if names.count(b.name) > 1:
-            raise b.line.error(f"duplicate muscle name {b.name!r}", expected="unique names")
+        if b.name in first_of:
+            raise b.line.error(f"duplicate muscle name {b.name!r} (first on line {first_of[b.name]})",
+                               expected="unique names")
+        first_of[b.name] = b.line.number
     fas = {b.name: _fascicle(b, path) for b in blocks}
     if not correct_sides:
         return MuscleSet(tuple(fas.values()), "reference_segment", str(path))

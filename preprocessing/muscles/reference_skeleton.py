@@ -23,7 +23,7 @@ from typing import Mapping
 import numpy as np
 
 from preprocessing.core.errors import LSSInputError
-from preprocessing.core.tables import iter_rows, optional_float
+from preprocessing.core.tables import Column, TableSchema, read_table
 from preprocessing.muscles.muscle_set import REFERENCE_TO_PROJECT_BODY, MuscleSet
 
 PROJECT_ROOT = Path(__file__).resolve().parents[2]
@@ -35,6 +35,26 @@ R_REF_TO_TGT.setflags(write=False)
 _COLUMNS = ("segment", "body", "artisynth_body", "meshes", "mesh_scale_x", "mesh_scale_y", "mesh_scale_z",
             "tx_m", "ty_m", "tz_m", "mass_kg", "density_kg_m3", "com_x_m", "com_y_m", "com_z_m",
             "jxx_kg_m2", "jyy_kg_m2", "jzz_kg_m2", "dynamics", "notes", "source")
+
+
+def _float(name: str, lo: float, hi: float, unit: str, required: bool = False, lo_open: bool = False) -> Column:
+    return Column(name, "float", min=lo, max=hi, min_open=lo_open, required=required, unit=unit)
+
+
+#: The table's schema. Ranges: mesh scales 0 < s <= 10 (the port scales by 0.87 and 1.0); translations,
+#: COMs within the model's size (|x| <= 2 m); masses 0 < m <= 200 kg (torso 18.6 kg); densities 0 < rho
+#: <= 1e5 kg/m^3 (the table holds up to 33686 kg/m^3, set by the port to give its masses on thin meshes);
+#: principal inertias 0 <= J <= 100 kg m^2. Empty mass/COM/inertia/density cells mean
+#: "derived by ArtiSynth from the mesh" (read as NaN); a written nan/inf is an error.
+SCHEMA = TableSchema("reference body table", (
+    Column("segment", unique=True), Column("body", unique=True), Column("artisynth_body"),
+    Column("meshes", required=False),
+    *(_float(f"mesh_scale_{a}", 0.0, 10.0, "", required=True, lo_open=True) for a in "xyz"),
+    *(_float(f"t{a}_m", -2.0, 2.0, "m", required=True) for a in "xyz"),
+    _float("mass_kg", 0.0, 200.0, "kg", lo_open=True), _float("density_kg_m3", 0.0, 1e5, "kg/m^3", lo_open=True),
+    *(_float(f"com_{a}_m", -2.0, 2.0, "m") for a in "xyz"),
+    *(_float(f"j{a}{a}_kg_m2", 0.0, 100.0, "kg m^2") for a in "xyz"),
+    Column("dynamics", required=False), Column("notes", required=False), Column("source")))
 
 
 def _ro(a) -> np.ndarray:
@@ -106,25 +126,19 @@ def load_reference_bodies(path: str | Path = REFERENCE_BODIES_CSV) -> ReferenceS
     """Read the REF body table; every row must name a known segment and cite a source."""
     path = Path(path)
     bodies = []
-    for i, row in iter_rows(path, _COLUMNS, "reference body table"):
-        seg = row["segment"].strip()
-        if REFERENCE_TO_PROJECT_BODY.get(seg) != row["body"].strip():
-            raise LSSInputError(path, f"segment {seg!r} / body {row['body']!r}", line=i,
+    for i, row in read_table(path, SCHEMA):
+        seg = row["segment"]
+        if REFERENCE_TO_PROJECT_BODY.get(seg) != row["body"]:
+            raise LSSInputError(path, f"segment {seg!r} / body {row['body']!r}", line=i, location="column body",
                                 expected=f"a pair of {dict(REFERENCE_TO_PROJECT_BODY)}")
-        if not row["source"].strip():
-            raise LSSInputError(path, "empty source", line=i, expected="a citation")
-        scale = [optional_float(row, k, path, i) for k in ("mesh_scale_x", "mesh_scale_y", "mesh_scale_z")]
-        t = [optional_float(row, k, path, i) for k in ("tx_m", "ty_m", "tz_m")]
-        if not np.all(np.isfinite(scale + t)):
-            raise LSSInputError(path, "missing scale or translation", line=i, expected="finite numbers")
         bodies.append(ReferenceBody(
-            segment=seg, body=row["body"].strip(), artisynth_body=row["artisynth_body"].strip(),
+            segment=seg, body=row["body"], artisynth_body=row["artisynth_body"],
             meshes=tuple(m.strip() for m in row["meshes"].split(";") if m.strip()),
-            mesh_scale=_ro(scale), translation_m=_ro(t), mass_kg=optional_float(row, "mass_kg", path, i),
-            density_kg_m3=optional_float(row, "density_kg_m3", path, i),
-            com_m=_ro([optional_float(row, k, path, i) for k in ("com_x_m", "com_y_m", "com_z_m")]),
-            inertia_diag_kg_m2=_ro([optional_float(row, k, path, i) for k in ("jxx_kg_m2", "jyy_kg_m2", "jzz_kg_m2")]),
-            dynamics=row["dynamics"].strip(), notes=row["notes"].strip(), source=row["source"].strip()))
+            mesh_scale=_ro([row[f"mesh_scale_{a}"] for a in "xyz"]), translation_m=_ro([row[f"t{a}_m"] for a in "xyz"]),
+            mass_kg=row["mass_kg"], density_kg_m3=row["density_kg_m3"],
+            com_m=_ro([row[f"com_{a}_m"] for a in "xyz"]),
+            inertia_diag_kg_m2=_ro([row[f"j{a}{a}_kg_m2"] for a in "xyz"]),
+            dynamics=row["dynamics"], notes=row["notes"], source=row["source"]))
     missing = set(REFERENCE_TO_PROJECT_BODY) - {b.segment for b in bodies}
     if missing:
         raise LSSInputError(path, f"segments missing: {sorted(missing)}", expected="one row per segment")

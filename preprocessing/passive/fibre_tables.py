@@ -18,8 +18,8 @@ from preprocessing.core.errors import LSSInputError, check_last_line_complete, p
 
 REGIONS = ("main", "dorsal", "lateral")
 TABLE_LEVEL = "L45"   # the only tables in the data; used for all discs
-#: Ranges of the entries: the tables span strain -1..100 (guard points) and stress 0..74.5 MPa.
-STRAIN_RANGE = (-1.0, 1e3)
+#: Ranges of the entries: the tables span strain -10..100 (guard points) and stress 0..74.5 MPa.
+STRAIN_RANGE = (-1e3, 1e3)
 MAX_STRESS_PA = 1e10
 
 

@@ -123,7 +123,7 @@ def _fields(line: SourceLine) -> list[str]:
 
 def _content(path: Path) -> list[SourceLine]:
     lines = read_lines(path)
-    check_last_line_complete(lines, _fields)
+    check_last_line_complete(lines, lambda t: [x for x in re.split(r"[,\s]+", t.strip()) if x])
     return [ln for ln in lines if ln.text.strip()]
 
 
@@ -207,7 +207,7 @@ def read_as_lig(path: str | Path, level: str | None = None) -> list[ASGeometry]:
     out = []
     for lv, short, head, f, data in _read_blocks(path, level, AS_NAMES, "nSprings"):
         (lsum,) = parse_floats(head, f[2:3], "the summed length in m")
-        head.check(lsum, "lengthSum", lo=0.0, hi=n * 2 * MAX_COORDINATE_M, unit="m")
+        head.check(lsum, "lengthSum", lo=0.0, hi=len(data) * 2 * MAX_COORDINATE_M, unit="m")
         pts = []
         for d in data:
             v = _fields(d)

@@ -36,7 +36,6 @@ Landmark sides: ``_L`` = left = +y, ``_R`` = right = −y (TGT axes).
 """
 from __future__ import annotations
 
-import csv
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Mapping
@@ -44,7 +43,8 @@ from typing import Callable, Mapping
 import numpy as np
 import trimesh
 
-from preprocessing.core.errors import LSSInputError
+from preprocessing.core.errors import MAX_COORDINATE_M, LSSInputError
+from preprocessing.core.tables import Column, TableSchema, read_table
 
 MM = 1e-3
 
@@ -482,36 +482,33 @@ def user_landmark_file(landmark_dir: str | Path, skeleton: str, bone: str) -> Pa
     return Path(landmark_dir) / f"{skeleton}_{bone}.csv"
 
 
+#: Schema of a user landmark override (``name,x_m,y_m,z_m``; TGT axes, metres, within the model's size).
+LANDMARK_SCHEMA = TableSchema("landmark override", (
+    Column("name", unique=True),
+    *(Column(f"{a}_m", "float", min=-MAX_COORDINATE_M, max=MAX_COORDINATE_M, unit="m") for a in "xyz")))
+
+
 def read_user_landmarks(path: str | Path, bone: str) -> dict[str, np.ndarray]:
     """User landmarks ``name,x_m,y_m,z_m`` (TGT axes; REF already mapped by ``S·v + t`` and R).
 
-    ``name`` is the anatomist name (``L3_spinous_process_tip``) or the recipe code (``SP_tip``)."""
+    ``name`` is the anatomist name (``L3_spinous_process_tip``) or the recipe code (``SP_tip``); both
+    spellings of one landmark count as a duplicate. Read with :data:`LANDMARK_SCHEMA` (UTF-8 with or
+    without BOM, finite coordinates within the model's size, no short rows, no cut last line)."""
     path = Path(path)
-    out = {}
-    with path.open(newline="", encoding="utf-8") as fh:
-        rows = list(csv.reader(fh))
-    if not rows or [c.strip() for c in rows[0]] != ["name", "x_m", "y_m", "z_m"]:
-        raise LSSInputError(path, f"header {rows[0] if rows else None}", line=1, expected="name,x_m,y_m,z_m")
-    for i, r in enumerate(rows[1:], start=2):
-        if not r or not "".join(r).strip():
-            continue
-        if len(r) != 4:
-            raise LSSInputError(path, f"{len(r)} columns", line=i, expected="4 columns name,x_m,y_m,z_m")
-        name = r[0].strip()
+    out: dict[str, np.ndarray] = {}
+    first: dict[str, int] = {}
+    for i, r in read_table(path, LANDMARK_SCHEMA):
+        name = r["name"]
         if name in LABELS:
             name = landmark_name(bone, name)
         if not name.startswith(bone + "_") or name[len(bone) + 1:] not in CODE_OF_LABEL:
-            raise LSSInputError(path, f"unknown landmark {r[0]!r}", line=i,
+            raise LSSInputError(path, f"unknown landmark {r['name']!r}", line=i, location="column name",
                                 expected=f"a name '{bone}_<label>' with a label of {sorted(CODE_OF_LABEL)}")
-        try:
-            xyz = np.array([float(v) for v in r[1:]])
-        except ValueError:
-            raise LSSInputError(path, f"non-numeric coordinate in {r}", line=i, expected="metres") from None
-        if not np.all(np.isfinite(xyz)) or np.abs(xyz).max() > 10:
-            raise LSSInputError(path, f"coordinate {xyz}", line=i, expected="finite metres (|x| < 10 m)")
         if name in out:
-            raise LSSInputError(path, f"duplicate landmark {name}", line=i, expected="each landmark once")
-        out[name] = xyz
+            raise LSSInputError(path, f"duplicate landmark {name} (first on line {first[name]})", line=i,
+                                expected="each landmark once")
+        first[name] = i
+        out[name] = np.array([r["x_m"], r["y_m"], r["z_m"]], dtype=float)
     return out
 
 

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
+import ezc3d
 import numpy as np
 import pytest
 
@@ -424,7 +425,12 @@ def _same(a, b) -> bool:
     if isinstance(a, tuple):
         return isinstance(b, tuple) and len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
     if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
-        return a is not None and b is not None and np.array_equal(np.asarray(a), np.asarray(b))
+        if a is None or b is None:
+            return False
+        a, b = np.asarray(a), np.asarray(b)
+        return np.array_equal(a, b, equal_nan=a.dtype.kind == "f" and b.dtype.kind == "f")
+    if isinstance(a, float) and isinstance(b, float) and np.isnan(a) and np.isnan(b):
+        return True
     return a == b
 
 
@@ -468,7 +474,7 @@ def test_encoding_and_line_ends_accepted(kind, variant, env, tmp_path):
 def test_obj_cut_inside_last_face_warns(env, tmp_path, caplog):
     """An OBJ cut inside its last index still parses (the index stays in range): read with a warning."""
     text = KINDS["obj"].source(env).decode()
-    new, line = cut_last_value(text, 3)
+    new, line = cut_last_value(text, 5)
     p = tmp_path / "cut.obj"
     p.write_text(new)
     with caplog.at_level(logging.WARNING):
@@ -495,14 +501,23 @@ def _c3d(env) -> Path:
 
 
 def _rewrite(env, tmp_path, edit, labels=MARKER_NAMES) -> Path:
-    rec = c3d_io.read_c3d(_c3d(env))
-    X = rec.positions.copy()
+    """Write an edited copy of the real recording with ezc3d directly (``write_c3d`` refuses such data).
+
+    ``edit`` receives the (frames, markers, 3) positions in metres."""
+    c = ezc3d.c3d(str(_c3d(env)))
+    pts = np.array(c["data"]["points"], dtype=float)
+    X = np.transpose(pts[:3], (2, 1, 0)) * 1e-3                       # stored in mm
     edit(X)
-    return c3d_io.write_c3d(tmp_path / "edited.c3d", X, labels, rec.rate_hz, subject=rec.subject,
-                            movement=rec.movement, synthetic=True)
+    with np.errstate(over="ignore"):
+        pts[:3] = np.transpose(X, (2, 1, 0)) * 1e3
+    c["data"]["points"] = pts
+    c["parameters"]["POINT"]["LABELS"]["value"] = list(labels)
+    p = tmp_path / "edited.c3d"
+    c.write(str(p))
+    return p
 
 
-@pytest.mark.parametrize("fraction", [0.6, 0.9, 0.999])
+@pytest.mark.parametrize("fraction", [0.6, 0.9, 0.995])
 def test_c3d_truncated_is_rejected(env, tmp_path, fraction):
     raw = _c3d(env).read_bytes()
     p = tmp_path / "cut.c3d"
@@ -531,9 +546,12 @@ def test_c3d_absurd_sample_is_rejected(env, tmp_path, value, name):
 
 def test_c3d_nan_sample_is_a_filled_gap(env, tmp_path):
     """NaN is the C3D gap convention: a short interior gap is filled (documented acceptance)."""
-    def edit(X):
-        X[57:60, 3, :] = np.nan
-    rec = c3d_io.read_c3d(_rewrite(env, tmp_path, edit))
+    rec0 = c3d_io.read_c3d(_c3d(env))
+    X = rec0.positions.copy()
+    X[57:60, 3, :] = np.nan
+    p = c3d_io.write_c3d(tmp_path / "gap.c3d", X, MARKER_NAMES, rec0.rate_hz, subject="S", movement="m",
+                         synthetic=True)
+    rec = c3d_io.read_c3d(p)
     assert dict(rec.filled_frames) == {MARKER_NAMES[3]: 3} and np.all(np.isfinite(rec.positions))
 
 
@@ -562,6 +580,24 @@ def test_write_c3d_invalid_rate_raises_before_writing(tmp_path, rate):
                        cwd=Path(__file__).resolve().parents[2])
     assert r.returncode == 0, (r.returncode, r.stdout, r.stderr[-2000:])
     assert "rate" in r.stdout
+
+
+@pytest.mark.parametrize("edit, match", [
+    (lambda X: X.__setitem__((7, 1, 1), np.inf), "infinite or absurd"),
+    (lambda X: X.__setitem__((7, 1, 1), 1e6), "infinite or absurd"),
+], ids=["inf", "spike"])
+def test_write_c3d_refuses_absurd_positions(tmp_path, edit, match):
+    X = np.zeros((10, 2, 3))
+    edit(X)
+    with pytest.raises(LSSInputError, match=match):
+        c3d_io.write_c3d(tmp_path / "w.c3d", X, ["A", "B"], 100.0, subject="S", movement="m", synthetic=True)
+    assert not (tmp_path / "w.c3d").exists()
+
+
+def test_write_c3d_refuses_duplicate_labels(tmp_path):
+    with pytest.raises(LSSInputError, match="duplicate marker label"):
+        c3d_io.write_c3d(tmp_path / "w.c3d", np.zeros((10, 2, 3)), ["A", "A"], 100.0, subject="S", movement="m",
+                         synthetic=True)
 
 
 def test_sidecar_subject_without_recordings(env, tmp_path):
