@@ -130,7 +130,7 @@ def _value(path: Path, line: int, col: Column, cell: str):
     try:
         v = int(s) if col.type == "int" else float(s)
     except ValueError:
-        raise LSSInputError(path, f"non-numeric value {s!r}", line=line, location=where,
+        raise LSSInputError(path, f"non-numeric {col.name} {s!r}", line=line, location=where,
                             expected=f"{'an integer' if col.type == 'int' else 'a number'}"
                                      + (f" in {col.unit}" if col.unit else "")) from None
     check_number(float(v), col.name, lo=col.min, hi=col.max, lo_open=col.min_open, hi_open=col.max_open,

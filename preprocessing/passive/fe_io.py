@@ -195,12 +195,12 @@ def read_node_set(path: str | Path, nodes: NodeTable | FEPart | None = None) -> 
 
 
 def read_fibre_file(path: str | Path, nodes: NodeTable | FEPart | None = None,
-                    points_per_fibre: int | None = 7) -> FibreFile:
+                    points_per_fibre: int | None = 7, check_length: bool = True) -> FibreFile:
     """Read a ``.fiber`` file (count, strands, ``end``, summed length [m]).
 
-    With ``nodes``, the ids are checked against them and the stored summed length against the
-    polyline lengths of the strands (within FIBRE_LENGTH_TOL_M; this also catches a file cut inside
-    its last value). A strand listed twice is an error (it would double that fibre's stiffness).
+    With ``nodes``, the ids are checked against them and (``check_length``) the stored summed length
+    against the polyline lengths of the strands (within FIBRE_LENGTH_TOL_M; this also catches a file
+    cut inside its last value; the disc loader checks it itself after its rim checks). A strand listed twice is an error (it would double that fibre's stiffness).
     """
     path = Path(path)
     lines = [ln for ln in read_lines(path) if ln.text.strip()]
@@ -246,6 +246,7 @@ def read_fibre_file(path: str | Path, nodes: NodeTable | FEPart | None = None,
     if nodes is not None:
         line_of = np.repeat([ln.number for ln in body[:count]], arr.shape[1])
         _check_ids(path, arr.ravel(), line_of, nodes)
+    if nodes is not None and check_length:
         known, coords = (nodes.node_ids, nodes.coords) if isinstance(nodes, FEPart) else (nodes.ids, nodes.coords)
         pts = coords[_lookup(known, arr)]
         polyline = float(np.linalg.norm(np.diff(pts, axis=1), axis=2).sum())

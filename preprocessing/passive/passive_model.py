@@ -294,7 +294,7 @@ def _load_fibre_layer(root: Path, level: str, name: str, parts: list[FEPart], ri
                       ids: np.ndarray, coords: np.ndarray, post: TriMesh, lat: TriMesh) -> FibreLayer:
     k = int(name[1])
     path = root / FE_DIR / f"{level}_AN_{name}.fiber"
-    ff = read_fibre_file(path, parts[k])
+    ff = read_fibre_file(path, parts[k], check_length=False)    # the length is checked below, after the rims
     s = ff.strand_ids
     bad_top = ~np.isin(s[:, 0], ring_o[k - 1])
     bad_bot = ~np.isin(s[:, -1], ring_u[k - 1])

@@ -222,7 +222,7 @@ def test_as_lig_errors(tmp_path, text, where, expected):
     (UW.replace("2\n", "3\n", 1), "line 3", "3 material lines"),
     (UW.replace("35.84", "3S.84"), "line 2", "numbers eps_r"),
     (UW.replace(", 30\n", "\n"), "line 2", "5 fields"),
-    (UW.replace("0.2,", "-0.2,"), "line 2", "eps_t > 0"),
+    (UW.replace("0.2,", "-0.2,"), "line 2: eps_t = -0.2", "> 0"),
 ])
 def test_uwmat_errors(tmp_path, text, where, expected):
     _raises(read_uwmat, _write(tmp_path / "M_UWMat.lig", text), file="M_UWMat.lig", where=where, expected=expected)
