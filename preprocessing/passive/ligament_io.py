@@ -9,6 +9,10 @@ RemusR9/artisynth_lumbosacralSpineModel; format as read by ``MyImportFunctions.j
   to the geometry file (the names all say ``L45_…`` at every level). ``k`` is the force per unit strain
   of each spring/strand [N]; ``A`` is in mm² and is converted to m² here (it is unused by the force law).
 
+Every coordinate must be finite and within the model's size (MAX_COORDINATE_M), springs and strand
+segments must have a length, the material fields lie in the ranges below (stiffness k > 0), names are
+unique, and a file cut inside its last value is detected (see ``check_last_line_complete``).
+
 As a guard against a reordered material file, the part of the material name after the level prefix
 must equal the geometry ligament's (``L45_CL_R`` ↔ ``L12_CL_R``); the level prefix is ignored.
 """
@@ -35,6 +39,9 @@ EPS_R_RANGE = (-1.0, 2.0)           # open at -1
 EPS_T_RANGE = (0.0, 2.0)            # open at 0
 K_MAX_N = 1e5                       # force per unit strain of one spring/strand, > 0
 AREA_MAX_MM2 = 1e4
+#: Shortest spring / strand segment accepted [m]: coincident points make the strain undefined (the files'
+#: shortest spring is 1.2 mm, the shortest strand segment 1.6 mm).
+MIN_SEGMENT_M = 1e-6
 
 
 # ----------------------------------------------------------------------------------------------
@@ -215,6 +222,8 @@ def read_as_lig(path: str | Path, level: str | None = None) -> list[ASGeometry]:
                 raise d.error(f"{len(v)} values", expected="6 coordinates 'x1,y1,z1, x2,y2,z2' in m")
             pts.append(parse_floats(d, v, "coordinates in m"))
             check_coordinates(d, pts[-1], "ligament point coordinate")
+            if float(np.linalg.norm(np.subtract(pts[-1][:3], pts[-1][3:]))) < MIN_SEGMENT_M:
+                raise d.error("the spring's two points coincide", expected=f"points at least {MIN_SEGMENT_M:g} m apart")
         P = np.asarray(pts, dtype=float)
         out.append(ASGeometry(lv, short, P[:, :3].copy(), P[:, 3:].copy(), lsum, head.number, str(path)))
     return out
@@ -235,6 +244,11 @@ def read_mp_lig(path: str | Path, level: str | None = None) -> list[MPGeometry]:
                 raise d.error(f"{len(v)} values", expected=f"{3 * npts} coordinates ({npts} points x,y,z) in m")
             strands.append(parse_floats(d, v, "coordinates in m"))
             check_coordinates(d, strands[-1], "ligament point coordinate")
+            seg = np.linalg.norm(np.diff(np.reshape(strands[-1], (npts, 3)), axis=0), axis=1)
+            if np.any(seg < MIN_SEGMENT_M):
+                k = int(np.flatnonzero(seg < MIN_SEGMENT_M)[0])
+                raise d.error(f"strand points {k + 1} and {k + 2} coincide",
+                              expected=f"consecutive points at least {MIN_SEGMENT_M:g} m apart")
         out.append(MPGeometry(lv, short, np.asarray(strands, dtype=float).reshape(len(data), npts, 3),
                               head.number, str(path)))
     return out

@@ -325,11 +325,16 @@ CASES += [
     Case("as_lig", "count", tok(2, 1, "11"), "header|data lines"),
     Case("as_lig", "truncated", cut(4), "cut|truncat"),
     Case("as_lig", "length_nan", tok(2, 2, "nan"), "finite"),
+    Case("as_lig", "zero_length", at(3, lambda t: "\n".join(
+        ", ".join(_TOKEN.findall(x)[:3] * 2) if i == 2 else x for i, x in enumerate(_lines(t)))), "coincide"),
     # multi-point ligaments
     *_numeric("mp_lig", 3, 1, "finite"),
     Case("mp_lig", "columns", at(3, lambda t: drop_last_token(t, 3)), "coordinates"),
     Case("mp_lig", "duplicate", lambda t: _dup_header(2, 2 + 1 + int(_TOKEN.findall(_lines(t)[1])[1]))(t), "twice"),
     Case("mp_lig", "truncated", cut(4), "cut|truncat"),
+    Case("mp_lig", "zero_segment", at(3, lambda t: "\n".join(
+        ", ".join(_TOKEN.findall(x)[:3] * 2 + _TOKEN.findall(x)[6:]) if i == 2 else x for i, x in enumerate(_lines(t)))),
+         "coincide"),
     # UW materials
     *_numeric("uwmat", 2, 3, "finite"),
     Case("uwmat", "eps_r_nan", tok(2, 1, "nan"), "finite"),
