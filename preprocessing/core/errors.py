@@ -171,6 +171,7 @@ def check_number(value: float, field: str, *, lo: float | None = None, hi: float
     if hi is not None:
         rng.append(f"{'<' if hi_open else '<='} {hi:g}")
     want = "a finite number" + (" " + " and ".join(rng) if rng else "") + (f" {unit}" if unit else "")
+    value = float(value)
     ok = math.isfinite(value)
     if ok and lo is not None:
         ok = value > lo if lo_open else value >= lo

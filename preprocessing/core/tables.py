@@ -21,6 +21,7 @@ from preprocessing.core.errors import LSSInputError, SourceLine, check_last_line
 
 #: column types: text, float (NaN for an empty optional cell), integer, 0/1 flag
 TYPES = ("str", "float", "int", "bool01")
+_WANT = {"str": "a value", "float": "a number", "int": "an integer", "bool01": "0 or 1"}
 
 
 @dataclass(frozen=True)
@@ -119,7 +120,8 @@ def _value(path: Path, line: int, col: Column, cell: str):
     where = f"column {col.name}"
     if s == "":
         if col.required:
-            raise LSSInputError(path, "empty cell", line=line, location=where, expected=f"a {col.type} value")
+            raise LSSInputError(path, "empty cell", line=line, location=where, expected=_WANT[col.type]
+                                + (f" in {col.unit}" if col.unit else ""))
         return float("nan") if col.type == "float" else ("" if col.type == "str" else None)
     if col.type == "str":
         return s
