@@ -26,6 +26,7 @@ import pytest
 
 from preprocessing.core.errors import LSSInputError
 from preprocessing.core.meshes import read_obj
+from preprocessing.core.tables import Column, TableSchema, read_table
 from preprocessing.mocap import c3d_io, synthetic
 from preprocessing.mocap.markers import MARKER_NAMES
 from preprocessing.muscles.christophy import read_christophy_muscles
@@ -612,3 +613,46 @@ def test_sidecar_subject_without_recordings(env, tmp_path):
     subs = c3d_io.read_sidecar(p)
     with pytest.raises(LSSInputError, match=r"SYN99_flexion_extension\.c3d.*SYN99"):
         c3d_io.cohort_files(env["cohort"], subs)
+
+
+# ------------------------------------------------------------------------------------------------
+# the schema table reader itself
+# ------------------------------------------------------------------------------------------------
+SCHEMA = TableSchema("test table", (Column("group"), Column("level", "int", min=1, max=5),
+                                    Column("value_m", "float", min=0.0, min_open=True, required=False, unit="m"),
+                                    Column("note", required=False)), unique_together=(("group", "level"),))
+
+
+def test_read_table_types_and_optional_cells(tmp_path):
+    p = tmp_path / "t.csv"
+    p.write_bytes(BOM + b"group,level,value_m,note\r\nA,1,0.5,\r\nA,2,,\"x, y\"\r\nB,1,1e-3,z\r\n")
+    t = read_table(p, SCHEMA)
+    assert t.lines == (2, 3, 4) and len(t) == 3
+    assert t.rows[0] == {"group": "A", "level": 1, "value_m": 0.5, "note": ""}
+    assert np.isnan(t.rows[1]["value_m"]) and t.rows[1]["note"] == "x, y" and t.rows[2]["value_m"] == 1e-3
+
+
+@pytest.mark.parametrize("body, line, match", [
+    ("A,1,0.5,\nA,1,0.7,\n", 3, r"duplicate group/level \('A', 1\) \(first on line 2\)"),
+    ("A,1.5,0.5,\n", 2, "non-numeric level"),
+    ("A,6,0.5,\n", 2, r"level = 6\.0.*<= 5"),
+    ("A,1,0,\n", 2, r"value_m = 0\.0.*> 0"),
+    ("A,1,nan,\n", 2, "not finite"),
+    (",1,0.5,\n", 2, "column group: empty cell"),
+    ("A,1\n", 2, "2 fields"),
+    ("A,1,0.5,\"open\n", 2, "unterminated quote"),
+], ids=["duplicate_key", "int_fraction", "int_range", "open_min", "nan", "required_empty", "short_row", "quote"])
+def test_read_table_rejects(tmp_path, body, line, match):
+    p = tmp_path / "t.csv"
+    p.write_text("group,level,value_m,note\n" + body)
+    with pytest.raises(LSSInputError, match=rf"t\.csv, line {line}\b.*{match}"):
+        read_table(p, SCHEMA)
+
+
+@pytest.mark.parametrize("header, match", [("group,level,value,note", r"missing column\(s\) \['value_m'\]"),
+                                           ("level,group,value_m,note", "order differs")])
+def test_read_table_header(tmp_path, header, match):
+    p = tmp_path / "t.csv"
+    p.write_text(header + "\nA,1,0.5,\n")
+    with pytest.raises(LSSInputError, match=rf"t\.csv, line 1: .*{match}"):
+        read_table(p, SCHEMA)
