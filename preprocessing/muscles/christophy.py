@@ -4,8 +4,10 @@ ArtiSynth port amir-abdi/artisynth-rl, ``lumbarspine/geometry/``).
 
 The parser is keyword-driven: blank lines and trailing spaces are ignored, every keyword is parsed
 with its unit (pennation degrees → radians at this edge), and any deviation (unknown keyword,
-missing ``endmuscle``, wrong token count, non-numeric value, unknown segment) raises
-:class:`LSSInputError` naming the file, line and what was expected.
+missing ``endmuscle``, wrong token count, non-numeric value, a value outside its physical range
+(:data:`SCALAR_RANGES`, e.g. 0 < max_force < 1e5 N), a path point beyond the model's size, unknown
+segment, a muscle name given twice) raises :class:`LSSInputError` naming the file, line and what was
+expected.
 
 Output: a :class:`MuscleSet` in frame ``reference_segment`` with project body names
 (``lumbar1`` → ``L1`` ..., see :mod:`preprocessing.muscles.muscle_set`). The group comes from the name

@@ -9,7 +9,11 @@
 * ``.fiber`` — count, one strand of node ids per line, ``end``, summed length [m].
 
 Every reader raises :class:`~preprocessing.core.errors.LSSInputError` naming the file, the line (or the
-element id) and what was expected. Element orientation is checked with the exact Jacobian at the
+element id) and what was expected: for text that is not UTF-8 (a BOM is accepted), empty files, short or
+non-numeric lines, coordinates that are not finite or beyond the model's size (``MAX_COORDINATE_M``),
+duplicate node / element / node-set ids and fibre strands, dangling node ids, wrong counts, and a file cut
+inside its last value (``check_last_line_complete``; the ``.fiber`` summed length is also checked
+against the strands when the nodes are given). Element orientation is checked with the exact Jacobian at the
 corners and at the Gauss points: the disc files are right-handed in file order (measured on every disc hex), so a
 non-positive Jacobian is a data error, never silently flipped.
 """

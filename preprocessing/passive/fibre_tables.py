@@ -3,7 +3,8 @@ VHP model (RemusR9/artisynth_lumbosacralSpineModel, ``geometry/``; read by ``MyI
 
 Entries are ``strain,stress`` (m/m, Pa), separated by blanks or newlines. Only the L4/5 tables exist
 and they are used for every disc (``LSSBase.java``). Strains must increase strictly (the
-ArtiSynth look-up interpolates between the strictly lower and strictly higher key).
+ArtiSynth look-up interpolates between the strictly lower and strictly higher key); every entry is
+finite and inside STRAIN_RANGE / 0..MAX_STRESS_PA, and a file cut inside its last entry is an error.
 """
 from __future__ import annotations
 
