@@ -26,7 +26,7 @@ import pytest
 
 from preprocessing.core.errors import LSSInputError
 from preprocessing.core.meshes import read_obj
-from preprocessing.core.tables import Column, TableSchema, read_table
+from preprocessing.core.tables import Column, TableSchema, iter_rows, read_table
 from preprocessing.mocap import c3d_io, synthetic
 from preprocessing.mocap.markers import MARKER_NAMES
 from preprocessing.muscles.christophy import read_christophy_muscles
@@ -656,3 +656,29 @@ def test_read_table_header(tmp_path, header, match):
     p.write_text(header + "\nA,1,0.5,\n")
     with pytest.raises(LSSInputError, match=rf"t\.csv, line 1: .*{match}"):
         read_table(p, SCHEMA)
+
+
+# ``iter_rows`` (text cells; the muscle-model and manifest readers use it) gets the same decoding and
+# structure checks: damaged copies of the real sarcomere table
+SARCOMERE = Path(__file__).resolve().parents[2] / "data" / "muscle_sarcomere_lengths.csv"
+SARC_COLUMNS = ("group", "sarcomere_length_um", "source")
+
+
+@pytest.mark.parametrize("mutate, line, match", [
+    (lambda b: b.replace(b'LD,2.30,"', b'LD,2.30\n"', 1), 2, "2 fields"),
+    (lambda b: b.replace(b"as LD", "wie LD, über".encode("latin-1"), 1), 3, "not UTF-8"),
+    (lambda b: b.decode().encode("utf-16"), 1, "UTF-16"),
+    (lambda b: b.rstrip(b"\n")[:-3], None, "unterminated quote"),
+], ids=["short_row", "latin1", "utf16", "cut_in_quote"])
+def test_iter_rows_rejects(tmp_path, mutate, line, match):
+    p = tmp_path / "sarc.csv"
+    p.write_bytes(mutate(SARCOMERE.read_bytes()))
+    where = str(line) if line else r"\d+"
+    with pytest.raises(LSSInputError, match=rf"sarc\.csv, line {where}\b.*{match}"):
+        list(iter_rows(p, SARC_COLUMNS, "sarcomere table"))
+
+
+def test_iter_rows_bom_crlf_identical(tmp_path):
+    p = tmp_path / "sarc.csv"
+    p.write_bytes(BOM + SARCOMERE.read_bytes().replace(b"\n", b"\r\n"))
+    assert list(iter_rows(p, SARC_COLUMNS, "t")) == list(iter_rows(SARCOMERE, SARC_COLUMNS, "t"))
