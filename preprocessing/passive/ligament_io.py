@@ -9,6 +9,10 @@ RemusR9/artisynth_lumbosacralSpineModel; format as read by ``MyImportFunctions.j
   to the geometry file (the names all say ``L45_…`` at every level). ``k`` is the force per unit strain
   of each spring/strand [N]; ``A`` is in mm² and is converted to m² here (it is unused by the force law).
 
+Every coordinate must be finite and within the model's size (MAX_COORDINATE_M), springs and strand
+segments must have a length, the material fields lie in the ranges below (stiffness k > 0), names are
+unique, and a file cut inside its last value is detected (see ``check_last_line_complete``).
+
 As a guard against a reordered material file, the part of the material name after the level prefix
 must equal the geometry ligament's (``L45_CL_R`` ↔ ``L12_CL_R``); the level prefix is ignored.
 """
@@ -20,7 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from preprocessing.core.errors import LSSInputError, SourceLine, parse_floats, parse_ints, read_lines
+from preprocessing.core.errors import (MAX_COORDINATE_M, LSSInputError, SourceLine, check_coordinates,
+                                       check_last_line_complete, parse_floats, parse_ints, read_lines)
 
 LEVELS = ("L12", "L23", "L34", "L45", "L51")
 LEVEL_BODIES = {"L12": ("L1", "L2"), "L23": ("L2", "L3"), "L34": ("L3", "L4"), "L45": ("L4", "L5"),
@@ -28,6 +33,15 @@ LEVEL_BODIES = {"L12": ("L1", "L2"), "L23": ("L2", "L3"), "L34": ("L3", "L4"), "
 AS_NAMES = ("CL_R", "CL_L", "LF", "ISL", "SSL", "ITL_R", "ITL_L")
 MP_NAMES = ("ALL", "PLL")
 _NAME_RE = re.compile(r"^(L\d\d)_([A-Za-z_]+)$")
+#: Ranges of the UW material fields (``name, eps_r, eps_t, k, A``). l0 = L (1 + eps_r) > 0 needs eps_r > -1;
+#: the files hold eps_r -0.08..0.55, eps_t 0.05..0.95, k 2.5..582 N, A 12..75 mm^2 (measured on all levels).
+EPS_R_RANGE = (-1.0, 2.0)           # open at -1
+EPS_T_RANGE = (0.0, 2.0)            # open at 0
+K_MAX_N = 1e5                       # force per unit strain of one spring/strand, > 0
+AREA_MAX_MM2 = 1e4
+#: Shortest spring / strand segment accepted [m]: coincident points make the strain undefined (the files'
+#: shortest spring is 1.2 mm, the shortest strand segment 1.6 mm).
+MIN_SEGMENT_M = 1e-6
 
 
 # ----------------------------------------------------------------------------------------------
@@ -115,7 +129,9 @@ def _fields(line: SourceLine) -> list[str]:
 
 
 def _content(path: Path) -> list[SourceLine]:
-    return [ln for ln in read_lines(path) if ln.text.strip()]
+    lines = read_lines(path)
+    check_last_line_complete(lines, lambda t: [x for x in re.split(r"[,\s]+", t.strip()) if x])
+    return [ln for ln in lines if ln.text.strip()]
 
 
 def _level_of(path: Path, level: str | None) -> str:
@@ -198,12 +214,16 @@ def read_as_lig(path: str | Path, level: str | None = None) -> list[ASGeometry]:
     out = []
     for lv, short, head, f, data in _read_blocks(path, level, AS_NAMES, "nSprings"):
         (lsum,) = parse_floats(head, f[2:3], "the summed length in m")
+        head.check(lsum, "lengthSum", lo=0.0, hi=len(data) * 2 * MAX_COORDINATE_M, unit="m")
         pts = []
         for d in data:
             v = _fields(d)
             if len(v) != 6:
                 raise d.error(f"{len(v)} values", expected="6 coordinates 'x1,y1,z1, x2,y2,z2' in m")
             pts.append(parse_floats(d, v, "coordinates in m"))
+            check_coordinates(d, pts[-1], "ligament point coordinate")
+            if float(np.linalg.norm(np.subtract(pts[-1][:3], pts[-1][3:]))) < MIN_SEGMENT_M:
+                raise d.error("the spring's two points coincide", expected=f"points at least {MIN_SEGMENT_M:g} m apart")
         P = np.asarray(pts, dtype=float)
         out.append(ASGeometry(lv, short, P[:, :3].copy(), P[:, 3:].copy(), lsum, head.number, str(path)))
     return out
@@ -223,6 +243,12 @@ def read_mp_lig(path: str | Path, level: str | None = None) -> list[MPGeometry]:
             if len(v) != 3 * npts:
                 raise d.error(f"{len(v)} values", expected=f"{3 * npts} coordinates ({npts} points x,y,z) in m")
             strands.append(parse_floats(d, v, "coordinates in m"))
+            check_coordinates(d, strands[-1], "ligament point coordinate")
+            seg = np.linalg.norm(np.diff(np.reshape(strands[-1], (npts, 3)), axis=0), axis=1)
+            if np.any(seg < MIN_SEGMENT_M):
+                k = int(np.flatnonzero(seg < MIN_SEGMENT_M)[0])
+                raise d.error(f"strand points {k + 1} and {k + 2} coincide",
+                              expected=f"consecutive points at least {MIN_SEGMENT_M:g} m apart")
         out.append(MPGeometry(lv, short, np.asarray(strands, dtype=float).reshape(len(data), npts, 3),
                               head.number, str(path)))
     return out
@@ -239,15 +265,22 @@ def read_uwmat(path: str | Path) -> list[UWMaterial]:
         raise LSSInputError(path, f"{len(rows)} material lines but line {lines[0].number} says {n}", line=where,
                             expected=f"{n} material lines")
     out = []
+    first_of: dict[str, int] = {}
     for r in rows:
         f = _fields(r)
         if len(f) != 5:
             raise r.error(f"{len(f)} fields", expected="'name, eps_r, eps_t, k, A' (5 fields)")
         if _NAME_RE.match(f[0]) is None:
             raise r.error(f"material name {f[0]!r}", expected="'Lxx_<ligament>'")
+        if f[0] in first_of:
+            raise r.error(f"material {f[0]!r} appears twice (first on line {first_of[f[0]]})",
+                          expected="each ligament's material once")
+        first_of[f[0]] = r.number
         eps_r, eps_t, k, a = parse_floats(r, f[1:], "numbers eps_r, eps_t, k [N], A [mm^2]")
-        if not (k >= 0 and a >= 0 and eps_t > 0):
-            raise r.error(f"eps_t={eps_t}, k={k}, A={a}", expected="eps_t > 0, k >= 0, A >= 0")
+        r.check(eps_r, "eps_r", lo=EPS_R_RANGE[0], lo_open=True, hi=EPS_R_RANGE[1], unit="(reference strain)")
+        r.check(eps_t, "eps_t", lo=EPS_T_RANGE[0], lo_open=True, hi=EPS_T_RANGE[1], unit="(transition strain)")
+        r.check(k, "k", lo=0.0, lo_open=True, hi=K_MAX_N, unit="N (stiffness per unit strain)")
+        r.check(a, "A", lo=0.0, hi=AREA_MAX_MM2, unit="mm^2")
         out.append(UWMaterial(f[0], eps_r, eps_t, k, a * 1e-6, r.number, str(path)))
     return out
 
