@@ -44,6 +44,7 @@ import numpy as np
 import trimesh
 
 from preprocessing.core.errors import MAX_COORDINATE_M, LSSInputError
+from preprocessing.core.geometry import fit_sphere
 from preprocessing.core.tables import Column, TableSchema, read_table
 
 MM = 1e-3
@@ -165,15 +166,6 @@ def ray_polygon(origin2: np.ndarray, d2: np.ndarray, P2: np.ndarray) -> np.ndarr
     if not ok.any():
         raise LandmarkError("ray does not meet the vertebral-body loop")
     return origin2 + t[ok].min() * d2
-
-
-def fit_sphere(P: np.ndarray) -> tuple[np.ndarray, float]:
-    """Linear least-squares sphere through points (n, 3): centre, radius."""
-    A = np.c_[2 * P, np.ones(len(P))]
-    b = (P ** 2).sum(axis=1)
-    sol, *_ = np.linalg.lstsq(A, b, rcond=None)
-    c = sol[:3]
-    return c, float(np.sqrt(max(sol[3] + c @ c, 0.0)))
 
 
 def _band_centroid(V: np.ndarray, score: np.ndarray, band: float) -> np.ndarray:
