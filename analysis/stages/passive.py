@@ -1,4 +1,8 @@
-"""Stage functions of the passive workflow rules (called by the thin workflow/scripts/passive_*.py)."""
+"""Stage functions of the passive workflow rules (called by the thin workflow/scripts/passive_*.py).
+
+``cfg`` is the schema-validated ``passive:`` section (workflow/schemas/passive.schema.yaml, defaults
+filled in): every key is present, no fallbacks here.
+"""
 from __future__ import annotations
 
 import json
@@ -6,56 +10,56 @@ import logging
 import time
 from pathlib import Path
 
+from tqdm import tqdm
+
+from analysis.figures.passive import plot_rom
+from preprocessing.acquisition import reference_data
+from preprocessing.core.errors import LSSInputError
 from preprocessing.core.fileio import atomic_path, write_json
+from preprocessing.passive.passive_model import load_passive_spine
+from sim.benchmarks.passive import run as run_benchmark
+from sim.forces.elements import StepInputs
+from sim.forces.loads import LoadCase, moment_in_load_frame
+from sim.model.outputs import write_vtus
+from sim.model.spine import SpineOptions, build_spine_model
+from sim.solver.newton import SolverOptions, assemble, new_workspace, reference_state, solve_static
+from sim.studies.checks import compression_check, follower_idp, segment_moment_checks, verification_table
+from sim.studies.rom import compare, default_cases, run_rom
 
 log = logging.getLogger(__name__)
 
 
 def _geometry(record: str | Path) -> Path:
-    from preprocessing.acquisition import reference_data
     return reference_data.vhp_geometry(Path(record).parent)
 
 
-def options_from_config(cfg: dict):
-    from sim.solver.newton import SolverOptions
-    from sim.model.spine import SpineOptions
+def options_from_config(cfg: dict) -> tuple[SpineOptions, SolverOptions]:
+    return SpineOptions.from_mapping(cfg), SolverOptions.from_mapping(cfg)
 
-    so = SpineOptions(facet_variant=cfg.get("facet_variant", "v2_extruded"),
-                      contact_stiffness_Pa_per_m=float(cfg.get("contact_stiffness_Pa_per_m", 1e11)),
-                      sdf_spacing_m=float(cfg.get("sdf_spacing_m", 0.25e-3)),
-                      sdf_margin_m=float(cfg.get("sdf_margin_m", 5.0e-3)),
-                      sdf_cache_dir=cfg.get("sdf_cache_dir"))
-    opts = SolverOptions(tol_force_N=float(cfg.get("tol_force_N", 1e-3)),
-                         max_iterations=int(cfg.get("max_iterations", 25)),
-                         load_steps=int(cfg.get("load_steps", 2)),
-                         refactor_ratio=float(cfg.get("refactor_ratio", 0.2)),
-                         min_step=float(cfg.get("min_step", 1.0 / 256)))
-    return so, opts
+
+def select_cases(cfg: dict) -> list:
+    """The ROM cases of ``passive.cases`` (names), in the order of :func:`sim.studies.rom.default_cases`."""
+    cases = default_cases(float(cfg["moment_Nm"]), float(cfg["follower_N"]), bool(cfg["combined_modes"]))
+    known = {c.name for c in cases}
+    unknown = [n for n in cfg["cases"] if n not in known]
+    if unknown:
+        raise LSSInputError("config/config.yaml", f"key 'passive.cases': unknown or disabled case(s) {unknown}",
+                            expected=", ".join(sorted(known)))
+    return [c for c in cases if c.name in set(cfg["cases"])]
 
 
 def run_rom_stage(record, cfg: dict, out: dict, reference_table: str | Path | None = None,
                   comparison: str | Path | None = None) -> None:
-    from tqdm import tqdm
-
-    from preprocessing.passive.passive_model import load_passive_spine
-
-    from sim.forces.loads import LoadCase, moment_in_load_frame
-    from sim.model.outputs import write_vtus
-    from sim.studies.rom import compare, default_cases, plot_rom, run_rom
-    from sim.solver.newton import assemble, clone_state, reference_state, solve_static
-    from sim.model.spine import build_spine_model
-
     so, opts = options_from_config(cfg)
     t0 = time.perf_counter()
     model = build_spine_model(load_passive_spine(_geometry(record)), so)
-    ref, rres = reference_state(model, opts)
+    ref, rres = reference_state(model, new_workspace(model), opts)
     log.info("reference state: %d iterations, residual history %s", rres.iterations, rres.history[-1]["history"])
-    cases = default_cases(float(cfg.get("moment_Nm", 7.5)), float(cfg.get("follower_N", 500.0)),
-                          bool(cfg.get("combined_modes", True)))
+    cases = select_cases(cfg)
     bar = tqdm(total=len(cases), desc="ROM cases")
     partial = Path(out["rom"]).with_suffix(".partial.csv")      # progress file, removed when done
-    rom = run_rom(model, ref, cases, opts, int(cfg.get("output_steps", 5)), progress=lambda c: bar.update(1),
-                  workers=int(cfg.get("workers", 1)), partial=partial)
+    rom = run_rom(model, ref, cases, opts, int(cfg["output_steps"]), progress=lambda c: bar.update(1),
+                  workers=int(cfg["workers"]), partial=partial)
     bar.close()
     with atomic_path(out["rom"]) as tmp:
         rom.to_csv(tmp, index=False, float_format="%.6g")
@@ -67,12 +71,12 @@ def run_rom_stage(record, cfg: dict, out: dict, reference_table: str | Path | No
             cmp.to_csv(tmp, index=False, float_format="%.6g")
         log.info("compared with %s: %d matching rows", reference_table, len(cmp))
     # VTU fields of the flexion + FL state
-    st = clone_state(ref)
-    load = LoadCase("flexion+FL", moment_Nm=moment_in_load_frame(model, float(cfg.get("moment_Nm", 7.5)), "flexion"),
-                    follower_N=float(cfg.get("follower_N", 500.0)))
-    solve_static(model, st, load, opts, lam_start=0.0, lam_end=1.0, raise_on_failure=False)
+    ws = new_workspace(model)
+    load = LoadCase("flexion+FL", moment_Nm=moment_in_load_frame(model, float(cfg["moment_Nm"]), "flexion"),
+                    follower_N=float(cfg["follower_N"]))
+    st, _ = solve_static(model, ws, ref, load, opts, lam_start=0.0, lam_end=1.0, raise_on_failure=False)
     Path(out["vtu"]).mkdir(parents=True, exist_ok=True)
-    write_vtus(model, assemble(model, st, load, st.lam, tangent=False), out["vtu"])
+    write_vtus(model, assemble(model, ws, st, load, StepInputs(st.load_factor), tangent=False), out["vtu"])
     full = rom.groupby("case").tail(6)
     summary = {"cases": len(cases), "all_converged": bool(rom.converged.all()), "seconds": time.perf_counter() - t0,
                "reference_iterations": rres.iterations,
@@ -84,38 +88,27 @@ def run_rom_stage(record, cfg: dict, out: dict, reference_table: str | Path | No
 
 
 def run_checks_stage(record, cfg: dict, out_path, verification_path=None) -> None:
-    from tqdm import tqdm
-
-    from preprocessing.passive.passive_model import load_passive_spine
-
-    from sim.studies.checks import compression_check, follower_idp, segment_moment_checks
-    from sim.solver.newton import reference_state
-    from sim.model.spine import build_spine_model
-
     so, opts = options_from_config(cfg)
     data = load_passive_spine(_geometry(record))
     res = {}
     bar = tqdm(total=3, desc="passive checks")
-    res["compression_L45"] = compression_check(data, so, opts, float(cfg.get("compression_force_N", 1000.0)))
+    res["compression_L45"] = compression_check(data, so, opts, float(cfg["compression_force_N"]))
     bar.update(1)
-    res["segment_L45_moments"] = segment_moment_checks(data, so, opts, float(cfg.get("moment_Nm", 7.5)))
+    res["segment_L45_moments"] = segment_moment_checks(data, so, opts, float(cfg["moment_Nm"]))
     bar.update(1)
     model = build_spine_model(data, so)
-    ref, rres = reference_state(model, opts)
+    ref, rres = reference_state(model, new_workspace(model), opts)
     res["reference_state"] = {"iterations": rres.iterations, "history": rres.history}
     res["follower_500N"] = follower_idp(model, ref, opts, 500.0)
     bar.update(1)
     bar.close()
     write_json(out_path, res)
     if verification_path is not None:
-        from sim.studies.checks import verification_table
         with atomic_path(verification_path) as tmp:
             verification_table(res).to_csv(tmp, index=False, float_format="%.4g")
 
 
 def run_benchmark_stage(record, cfg: dict, out_path) -> None:
-    from sim.benchmarks.passive import run
-
-    res = run(_geometry(record), cfg.get("sdf_cache_dir"), steps=int(cfg.get("benchmark_steps", 5)))
+    res = run_benchmark(_geometry(record), SpineOptions.from_mapping(cfg), steps=int(cfg["benchmark_steps"]))
     write_json(out_path, res)
     log.info("benchmark: %s", json.dumps({k: v for k, v in res.items() if isinstance(v, (int, float))}))

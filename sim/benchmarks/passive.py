@@ -16,7 +16,20 @@ import time
 import tracemalloc
 from pathlib import Path
 
+import dataclasses
+
 import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from preprocessing.core.fileio import write_json
+from preprocessing.passive.passive_model import load_passive_spine
+from sim import fe
+from sim.fe.meshgen import box_hex8
+from sim.forces.elements import StepInputs
+from sim.forces.loads import LoadCase, moment_in_load_frame
+from sim.model.spine import SpineOptions, build_spine_model
+from sim.solver import newton as solver
 
 log = logging.getLogger(__name__)
 
@@ -38,41 +51,34 @@ def _t(f, *a, repeat=1, **k):
     return best, out
 
 
-def run(geometry: str | Path, sdf_cache: str | None = None, steps: int = 5, h: float = 0.01,
+def run(geometry: str | Path, options: SpineOptions = SpineOptions(), steps: int = 5, h: float = 0.01,
         moment_Nm: float = 7.5, follower_N: float = 500.0) -> dict:
-    import scipy.sparse.linalg as spla
-
-    from preprocessing.passive.passive_model import load_passive_spine
-
-    from sim import fe
-
-    from sim.solver import newton as solver
-    from sim.forces.loads import LoadCase, moment_in_load_frame
-    from sim.model.spine import SpineOptions, build_spine_model
-
     out: dict = {}
     t0 = time.perf_counter()
     data = load_passive_spine(geometry)
     out["load_data_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    model = build_spine_model(data, SpineOptions(sdf_cache_dir=sdf_cache))
+    model = build_spine_model(data, options)
     out["build_model_s"] = time.perf_counter() - t0
     out["rigid_dofs"] = model.n_rigid
     out["free_fe_dofs"] = model.n_free_dofs
     out["total_dofs"] = model.n_rigid + model.n_free_dofs
     out["disc_elements"] = int(sum(b.solid.n_elements for b in model.blocks if b.kind == "disc"))
     out["facet_elements"] = int(sum(b.solid.n_elements for b in model.blocks if b.kind == "facet"))
-    opts = solver.SolverOptions()
+    # 3 load steps: 22 factorisations for 7.5 N m flexion + 500 N FL from the reference (4: 27, 2: 54 with cut-backs)
+    opts = solver.SolverOptions(load_steps=3)
     t0 = time.perf_counter()
-    ref, rref = solver.reference_state(model, opts)
+    ref, rref = solver.reference_state(model, solver.new_workspace(model), opts)
     out["reference_solve_s"] = time.perf_counter() - t0
     out["reference_iterations"] = rref.iterations
-    st = solver.clone_state(ref)
+    ws = solver.new_workspace(model)
     load = LoadCase("flexion+FL", moment_Nm=moment_in_load_frame(model, moment_Nm, "flexion"), follower_N=follower_N)
-    out["assembly_residual_tangent_s"], asm = _t(solver.assemble, model, st, load, 0.5, True, repeat=3)
-    out["assembly_residual_only_s"], _ = _t(solver.assemble, model, st, load, 0.5, False, repeat=3)
-    out["factorisation_s"], fac = _t(solver.factorise, model, asm, st, repeat=2)
-    out["condensed_solve_s"], _ = _t(solver.solve_condensed, model, asm, fac, st, repeat=3)
+    half = StepInputs(load_factor=0.5)
+    out["assembly_residual_tangent_s"], asm = _t(solver.assemble, model, ws, ref, load, half, True, repeat=3)
+    out["assembly_residual_only_s"], _ = _t(solver.assemble, model, ws, ref, load, half, False, repeat=3)
+    out["factorisation_s"], fac = _t(solver.factorise, model, ws, asm, repeat=2)
+    out["condensed_solve_s"], _ = _t(solver.solve_condensed, model, ws, fac, asm.R_r, [e.R_f for e in asm.blocks],
+                                     repeat=3)
     # per-block figures
     blocks = []
     for blk, ev in zip(model.blocks, asm.blocks):
@@ -85,16 +91,15 @@ def run(geometry: str | Path, sdf_cache: str | None = None, steps: int = 5, h: f
                        "fe_evaluate_s": ta, "splu_s": tf, "splu_colamd_s": tc,
                        "lu_nnz": int(lu.L.nnz + lu.U.nnz)})
     out["blocks"] = blocks
-    st1 = solver.clone_state(ref)
-    o1 = solver.SolverOptions(**{**opts.__dict__, "max_iterations": 1, "tol_force_N": 0.0})
+    o1 = dataclasses.replace(opts, max_iterations=1, tol_force_N=0.0)
     t0 = time.perf_counter()
-    solver.newton(model, st1, load, 0.25, o1)
+    solver.newton(model, solver.new_workspace(model), ref, load, StepInputs(load_factor=0.25), o1)
     out["newton_iteration_s"] = time.perf_counter() - t0
     # full static solve (timed untraced: tracemalloc slows numpy-heavy code by ~40 %)
-    st2 = solver.clone_state(ref)
+    ws2 = solver.new_workspace(model)
     rss0 = _rss_MB()
     t0 = time.perf_counter()
-    r = solver.solve_static(model, st2, load, opts, lam_start=0.0, lam_end=1.0)
+    _, r = solver.solve_static(model, ws2, ref, load, opts, lam_start=0.0, lam_end=1.0)
     out["static_solve_s"] = time.perf_counter() - t0
     out["static_rss_increase_MB"] = _rss_MB() - rss0
     out["static_converged"] = r.converged
@@ -102,12 +107,13 @@ def run(geometry: str | Path, sdf_cache: str | None = None, steps: int = 5, h: f
     out["static_iterations"] = r.iterations
     out["static_iterations_per_step"] = r.iterations / max(r.steps, 1)
     out["static_residual_histories"] = [h["history"] for h in r.history]
-    out["static_stats"] = dict(st2.stats)
+    out["static_stats"] = dict(ws2.stats)
     # implicit steps: forward-dynamic use, the load ramped over 500 steps from the reference state at rest
-    st3 = solver.clone_state(ref)
+    ws3 = solver.new_workspace(model)
+    st3 = ref
     times, iters, refs = [], [], []
     for k in range(1, steps + 1):
-        info = solver.implicit_step(model, st3, load, k / 500.0, h, opts)
+        st3, info = solver.implicit_step(model, ws3, st3, load, StepInputs(load_factor=k / 500.0, h=h), opts)
         times.append(info.seconds)
         iters.append(info.iterations)
         refs.append(info.refactorisations)
@@ -120,15 +126,15 @@ def run(geometry: str | Path, sdf_cache: str | None = None, steps: int = 5, h: f
     out["implicit_step_refactorisations"] = refs
     # peak memory of the same computations, traced separately (Python/numpy allocations)
     tracemalloc.start()
-    solver.solve_static(model, solver.clone_state(ref), load, opts, lam_start=0.0, lam_end=1.0)
+    solver.solve_static(model, solver.new_workspace(model), ref, load, opts, lam_start=0.0, lam_end=1.0)
     out["static_peak_traced_MB"] = tracemalloc.get_traced_memory()[1] / 2 ** 20
     tracemalloc.reset_peak()
-    st4 = solver.clone_state(ref)
+    ws4, st4 = solver.new_workspace(model), ref
     for k in range(1, 3):
-        solver.implicit_step(model, st4, load, k / 500.0, h, opts)
+        st4, _ = solver.implicit_step(model, ws4, st4, load, StepInputs(load_factor=k / 500.0, h=h), opts)
     out["implicit_step_peak_traced_MB"] = tracemalloc.get_traced_memory()[1] / 2 ** 20
     tracemalloc.stop()
-    out["peak_rss_MB"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024   # incl. SDF building if not cached
+    out["peak_rss_MB"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024   # incl. SDF building
     out["targets"] = {"static_solve_s": 30.0, "implicit_step_s": 0.5}
     out["scaling"] = scaling()
     return out
@@ -138,13 +144,6 @@ def scaling(sizes=(12, 17, 24, 34), layers: int = 6) -> list[dict]:
     """How one disc block's cost grows with its element count: structured disc-like slabs
     (45 × 35 × 10 mm, ``layers`` hex8 through the height, end faces fixed, nucleus material) at a
     slightly perturbed state; residual+tangent evaluation and the symmetric-mode splu of K_ff."""
-    import scipy.sparse as sp
-
-    from sim import fe
-
-    from sim.solver import newton as solver
-    from sim.fe.meshgen import box_hex8
-
     rows = []
     for n in sizes:
         X, conn = box_hex8((n, int(round(n * 35 / 45)), layers), (0.045, 0.035, 0.010))
@@ -163,11 +162,10 @@ def scaling(sizes=(12, 17, 24, 34), layers: int = 6) -> list[dict]:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--geometry", default="resources/vhp_lss/geometry")
-    p.add_argument("--sdf-cache", default="results/passive/sdf_cache")
     p.add_argument("--out", default=None, help="write the figures as JSON here")
     a = p.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
-    res = run(a.geometry, a.sdf_cache)
+    res = run(a.geometry)
     for k, v in res.items():
         if k in ("blocks", "static_residual_histories", "scaling"):
             continue
@@ -181,7 +179,6 @@ def main(argv=None) -> int:
         print("  elements {elements:6d} free dofs {free_dofs:6d} evaluate+tangent {evaluate_tangent_s:.3f} s"
               "  splu {splu_s:.3f} s  nnz(LU) {lu_nnz}".format(**b))
     if a.out:
-        from preprocessing.core.fileio import write_json
         write_json(a.out, res)
     return 0
 

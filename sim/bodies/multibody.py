@@ -1,34 +1,44 @@
-"""Rigid vertebrae as a Pinocchio kinematic chain S1 → L5 → L4 → L3 → L2 → L1 (spec §1).
+"""Rigid bodies as a table by name on a Pinocchio kinematic tree (Remus et al. 2021, Sect. 2.1).
 
-* S1 is the fixed ground (Pinocchio's universe). Every *dynamic* vertebra is attached to the next
-  dynamic vertebra below it (or to the universe) by a ``JointModelFreeFlyer``; its configuration is
-  therefore the **intervertebral** pose (translation + unit quaternion, nq = 7, nv = 6 per body).
-  Bodies that are not dynamic (e.g. L5 for an isolated L4/5 segment, or L5 for an L1–L5 run,
-  spec §5.2) are treated like S1: fixed in the world.
-* Joint frame of vertebra Lk = its vertebral-body centre of mass (``LkBody_CoM`` of spec §1.3, the
-  origin of the load frames of §5.2) with the world orientation at the reference configuration. So a
-  body-frame coordinate is ``r = p_world_ref − c_k``.
-* Mass properties: closed shrink-wrap mesh, bone density 1500 kg/m³ (spec §1.3).
-* Gravity (0, 0, −9.8) m/s².
+**Body table.** Every rigid body is one :class:`Body` row with a kind:
 
-**Absolute increments.** The solver works with *absolute* body increments δ_b = (δo_b, δθ_b): the
-world displacement of the joint origin o_b and a world-frame rotation vector (R_b ← exp(δθ_b) R_b),
-i.e. a LOCAL_WORLD_ALIGNED twist of the joint frame. The Pinocchio joint Jacobians J (LWA, stacked
-for all bodies, 6n × 6n, invertible because every body has a 6-DoF joint) map the chain tangent v to
-these twists (v = J⁻¹ δ). An absolute increment is applied exactly on SE(3) (R ← exp(δθ) R,
-o ← o + δo, chain coordinates recovered from the relative poses), see :func:`apply_increment`. Generalised forces in chain coordinates are τ = Jᵀ W with
-W the stacked body wrenches (world force; moment about the joint origin, world axes).
+* ``fixed`` — fixed in the world (sacrum S1; vertebrae left out of a segment run); no unknowns.
+* ``dynamic`` — a ``JointModelFreeFlyer`` on its ``parent`` (another dynamic body, or the universe);
+  its configuration is the pose relative to the parent (translation + unit quaternion, nq = 7,
+  nv = 6). L1–L5 today.
+* ``welded`` — rigidly fixed to ``parent`` (any non-prescribed body); no unknowns of its own. Its
+  mass properties are appended to the parent's joint (Pinocchio ``appendBodyToJoint``), so the
+  mass matrix and gravity are lumped exactly; forces on it act on the carrier's unknowns.
+* ``prescribed`` — pose X_WB = ``pose(R_WB, p_WB)`` a function of the poses of the other bodies;
+  no unknowns, and its forces are reacted (like a fixed body's), not transmitted.
+
+Every body frame is world-aligned at the reference configuration, with its origin at
+``origin_ref`` (for the vertebrae the vertebral-body centre of mass ``LkBody_CoM`` of the
+ArtiSynth model, the origin of its load frames). A body-frame coordinate is therefore
+``r = p_W,ref − origin_ref``. Mass properties: closed shrink-wrap mesh, bone density 1500 kg/m³;
+gravity (0, 0, −9.8) m/s² (ArtiSynth model defaults, Remus et al. 2021, Sect. 2.1).
+
+All Pinocchio frames (body frames and point frames) are declared in :func:`build_multibody`;
+the model is frozen afterwards.
+
+**Absolute increments.** The solver works with *absolute* increments δ_b = (δp_b, δθ_b) of the
+dynamic bodies: the world displacement of the frame origin and a world rotation vector
+(R_WB ← exp(δθ) R_WB), a LOCAL_WORLD_ALIGNED twist. The stacked LWA joint Jacobians J (6n × 6n,
+invertible: one 6-DoF joint per dynamic body) map the chain tangent v to these twists (v = J⁻¹ δ).
+Generalised forces in chain coordinates are τ = Jᵀ W with W the stacked body wrenches (world force,
+moment about the frame origin, world axes).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 import pinocchio as pin
 
-VERTEBRAE = ("L1", "L2", "L3", "L4", "L5", "S1")       # body index 0..5
-BONE_DENSITY = 1500.0                                  # kg/m³, spec §1.3 [B:2105-2111]
-GRAVITY = np.array([0.0, 0.0, -9.8])                   # m/s², spec §1.1 [B:137]
+BONE_DENSITY = 1500.0                                  # kg/m³, ArtiSynth model density of the vertebrae
+GRAVITY = np.array([0.0, 0.0, -9.8])                   # m/s², ArtiSynth MechModel default gravity
+KINDS = ("fixed", "dynamic", "welded", "prescribed")
 
 
 def skew(v: np.ndarray) -> np.ndarray:
@@ -43,12 +53,12 @@ def skew(v: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class MassProperties:
-    """Mass [kg], whole-vertebra COM [m] (world), inertia about the COM [kg m²] (world axes)."""
+    """Mass [kg], whole-body COM [m] (world, reference), inertia about the COM [kg m²] (world axes)."""
 
     mass: float
     com: np.ndarray
     inertia: np.ndarray
-    body_com: np.ndarray          # vertebral-body COM (LkBody_CoM) [m], the joint / load-frame origin
+    body_com: np.ndarray          # vertebral-body COM (LkBody_CoM) [m], the frame origin of a vertebra
 
 
 def mass_properties(whole_mesh, body_mesh, density: float = BONE_DENSITY) -> MassProperties:
@@ -62,26 +72,69 @@ def mass_properties(whole_mesh, body_mesh, density: float = BONE_DENSITY) -> Mas
 
 
 @dataclass(frozen=True, eq=False)
+class Body:
+    """One row of the body table (SI units; world coordinates at the reference configuration)."""
+
+    name: str
+    kind: str                                   # fixed | dynamic | welded | prescribed
+    origin_ref: np.ndarray                      # (3,) frame origin [m]
+    mass: float = 0.0                           # [kg]
+    com_ref: np.ndarray | None = None           # (3,) centre of mass [m] (None: at the origin)
+    inertia: np.ndarray | None = None           # (3,3) about the COM, world axes [kg m²]
+    damping: tuple[float, float] = (0.0, 0.0)   # (translational N s/m, rotational N m s/rad) at the origin
+    parent: str | None = None                   # dynamic: joint parent (None = universe); welded: carrier
+    pose: Callable | None = None                # prescribed: (R_WB (nb,3,3), p_WB (nb,3)) -> (R (3,3), p (3,))
+
+    def __post_init__(self):
+        if self.kind not in KINDS:
+            raise ValueError(f"body {self.name}: unknown kind {self.kind!r}, expected one of {KINDS}")
+        if self.kind == "welded" and self.parent is None:
+            raise ValueError(f"welded body {self.name} needs a parent")
+        if self.kind == "prescribed" and self.pose is None:
+            raise ValueError(f"prescribed body {self.name} needs a pose function")
+
+
+@dataclass(frozen=True)
+class PointFrame:
+    """A Pinocchio OP_FRAME at a body-fixed point, declared before the model is built."""
+
+    name: str
+    body: str
+    p_ref: tuple                                # world position at the reference [m]
+
+
+@dataclass(frozen=True, eq=False)
 class Multibody:
-    """Frozen Pinocchio chain of the dynamic vertebrae. Body indices follow :data:`VERTEBRAE`."""
+    """Frozen Pinocchio tree of the body table. Body indices follow the table order."""
 
     model: pin.Model
-    dynamic: tuple[str, ...]               # dynamic vertebrae, in body-index order (subset of L1..L5)
-    dof_of_body: np.ndarray                # (6,) int: block index 0..nb-1 in the 6nb absolute vector, -1 fixed
-    joint_of_body: np.ndarray              # (6,) int: Pinocchio joint id, -1 fixed
-    origin_ref: np.ndarray                 # (6,3) joint-frame origin in the world at reference (fixed bodies too)
-    props: dict = field(default_factory=dict)   # name -> MassProperties
+    bodies: tuple[Body, ...]
+    index: dict                            # name -> body index
+    dynamic: tuple[str, ...]               # dynamic bodies in unknown (dof block) order
+    dof_of_body: np.ndarray                # (nb,) dof block 0..n-1 of the body's carrier, -1 none
+    carrier: np.ndarray                    # (nb,) body index whose unknowns move the body, -1 none
+    joint_of_body: np.ndarray              # (nb,) Pinocchio joint id moving the body, -1 none
+    origin_ref: np.ndarray                 # (nb,3) frame origins at the reference
+    frame_ids: dict                        # frame name -> Pinocchio frame id
 
     @property
     def n_bodies(self) -> int:
+        """Number of dynamic bodies (6 unknowns each)."""
         return len(self.dynamic)
+
+    @property
+    def n_table(self) -> int:
+        return len(self.bodies)
 
     @property
     def nv(self) -> int:
         return int(self.model.nv)
 
     def body_index(self, name: str) -> int:
-        return VERTEBRAE.index(name)
+        return int(self.index[name])
+
+    def body(self, name: str) -> Body:
+        return self.bodies[self.index[name]]
 
     def local(self, body: np.ndarray, p_world_ref: np.ndarray) -> np.ndarray:
         """Body-frame coordinates of reference-configuration world points on bodies ``body``."""
@@ -91,94 +144,140 @@ class Multibody:
         return pin.neutral(self.model)
 
 
-def build_multibody(props: dict[str, MassProperties], dynamic: tuple[str, ...] = ("L1", "L2", "L3", "L4", "L5"),
-                    gravity: np.ndarray = GRAVITY) -> Multibody:
-    """Build the chain. ``props`` holds MassProperties for every vertebra in :data:`VERTEBRAE`."""
-    dynamic = tuple(v for v in VERTEBRAE[:5] if v in dynamic)
+def _inertia(b: Body) -> pin.Inertia:
+    com = np.zeros(3) if b.com_ref is None else np.asarray(b.com_ref, float) - b.origin_ref
+    I = np.zeros((3, 3)) if b.inertia is None else np.asarray(b.inertia, float)
+    return pin.Inertia(float(b.mass), com, I)
+
+
+def build_multibody(bodies, frames=(), gravity: np.ndarray = GRAVITY) -> Multibody:
+    """Build and freeze the Pinocchio tree of a body table (``bodies``: sequence of :class:`Body`).
+
+    Dynamic bodies get a free-flyer on their parent (parents are added first), welded bodies their
+    inertia appended to the carrier's joint. ``frames``: :class:`PointFrame` rows added as OP_FRAMEs."""
+    bodies = tuple(bodies)
+    index = {b.name: i for i, b in enumerate(bodies)}
+    if len(index) != len(bodies):
+        raise ValueError("duplicate body names in the body table")
+    nb = len(bodies)
+    origin = np.array([np.asarray(b.origin_ref, float) for b in bodies]).reshape(nb, 3)
     model = pin.Model()
-    model.name = "lss_passive"
+    model.name = "lss_spine"
     model.gravity = pin.Motion(np.asarray(gravity, float), np.zeros(3))
-    origin = np.array([props[v].body_com for v in VERTEBRAE])
-    joint_of = -np.ones(6, dtype=np.int64)
-    parent_joint, parent_origin = 0, np.zeros(3)
-    for v in reversed(dynamic):                            # L5 first: chain from the sacrum upwards
-        b = VERTEBRAE.index(v)
-        placement = pin.SE3(np.eye(3), origin[b] - parent_origin)
-        jid = model.addJoint(parent_joint, pin.JointModelFreeFlyer(), placement, f"{v}_joint")
-        mp = props[v]
-        model.appendBodyToJoint(jid, pin.Inertia(mp.mass, mp.com - origin[b], mp.inertia), pin.SE3.Identity())
-        model.addBodyFrame(f"{v}_body", jid, pin.SE3.Identity(), 0)
-        joint_of[b] = jid
-        parent_joint, parent_origin = jid, origin[b]
-    dof_of = -np.ones(6, dtype=np.int64)
-    for i, v in enumerate(dynamic):
-        dof_of[VERTEBRAE.index(v)] = i
-    return Multibody(model, dynamic, dof_of, joint_of, origin, dict(props))
-
-
-def add_point_frame(mb: Multibody, name: str, body: str, p_world_ref: np.ndarray) -> int:
-    """Add an OP_FRAME at a body-fixed point (reference world coordinates) and return its id.
-
-    Used for the load frames and follower-load particles; (modifies the Pinocchio model in place,
-    call only while building)."""
-    b = VERTEBRAE.index(body)
-    jid = int(mb.joint_of_body[b])
-    if jid < 0:
-        raise ValueError(f"{body} is not dynamic: no frame can be attached")
-    frame = pin.Frame(name, jid, pin.SE3(np.eye(3), np.asarray(p_world_ref, float) - mb.origin_ref[b]),
-                      pin.FrameType.OP_FRAME)
-    return int(mb.model.addFrame(frame, False))
+    joint_of = -np.ones(nb, dtype=np.int64)
+    pending = [i for i, b in enumerate(bodies) if b.kind == "dynamic"]
+    order = []
+    while pending:                                            # parents before children
+        progressed = False
+        for i in list(pending):
+            p = bodies[i].parent
+            if p is None or (p in index and joint_of[index[p]] >= 0):
+                if p is not None and bodies[index[p]].kind != "dynamic":
+                    raise ValueError(f"dynamic body {bodies[i].name}: parent {p} is not dynamic")
+                pj = 0 if p is None else int(joint_of[index[p]])
+                po = np.zeros(3) if p is None else origin[index[p]]
+                jid = model.addJoint(pj, pin.JointModelFreeFlyer(), pin.SE3(np.eye(3), origin[i] - po),
+                                     f"{bodies[i].name}_joint")
+                model.appendBodyToJoint(jid, _inertia(bodies[i]), pin.SE3.Identity())
+                model.addBodyFrame(bodies[i].name, jid, pin.SE3.Identity(), 0)
+                joint_of[i] = jid
+                order.append(i)
+                pending.remove(i)
+                progressed = True
+        if not progressed:
+            raise ValueError(f"dynamic bodies with unknown or cyclic parents: {[bodies[i].name for i in pending]}")
+    carrier = -np.ones(nb, dtype=np.int64)
+    for i, b in enumerate(bodies):
+        if b.kind == "dynamic":
+            carrier[i] = i
+    # welded bodies: follow the parent chain to a dynamic (or fixed) carrier
+    for i, b in enumerate(bodies):
+        if b.kind != "welded":
+            continue
+        seen, j = {i}, index.get(b.parent, -1)
+        while j >= 0 and bodies[j].kind == "welded":
+            if j in seen:
+                raise ValueError(f"welded body {b.name}: cyclic parents")
+            seen.add(j)
+            j = index.get(bodies[j].parent, -1)
+        if j < 0 or bodies[j].kind == "prescribed":
+            raise ValueError(f"welded body {b.name}: parent chain must end on a dynamic or fixed body")
+        if bodies[j].kind == "dynamic":
+            carrier[i] = j
+            jid = int(joint_of[j])
+            joint_of[i] = jid
+            X_JB = pin.SE3(np.eye(3), origin[i] - origin[j])
+            model.appendBodyToJoint(jid, _inertia(b), X_JB)
+            model.addBodyFrame(b.name, jid, X_JB, 0)
+    dynamic = tuple(b.name for b in bodies if b.kind == "dynamic")
+    dof_of = -np.ones(nb, dtype=np.int64)
+    for i in range(nb):
+        if carrier[i] >= 0:
+            dof_of[i] = dynamic.index(bodies[carrier[i]].name)
+    frame_ids = {}
+    for fr in frames:
+        i = index[fr.body]
+        jid = int(joint_of[i])
+        if jid < 0:
+            raise ValueError(f"frame {fr.name}: body {fr.body} has no unknowns, no frame can be attached")
+        fid = model.addFrame(pin.Frame(fr.name, jid, pin.SE3(np.eye(3), np.asarray(fr.p_ref, float)
+                                                              - origin[carrier[i]]), pin.FrameType.OP_FRAME), False)
+        frame_ids[fr.name] = int(fid)
+    return Multibody(model, bodies, index, dynamic, dof_of, carrier, joint_of, origin, frame_ids)
 
 
 @dataclass
 class Kinematics:
-    """Body poses and the absolute-twist Jacobian at one configuration (per-run cache)."""
+    """Body poses X_WB = (R_WB, p_WB) of all table bodies and the absolute-twist Jacobian at q."""
 
     q: np.ndarray
-    R: np.ndarray        # (6,3,3) world rotations of all vertebrae (fixed ones: identity)
-    o: np.ndarray        # (6,3) joint-frame origins in the world
-    J: np.ndarray        # (6nb, nv) stacked LWA joint Jacobians (rows in dof_of_body block order)
+    R_WB: np.ndarray     # (nb,3,3) world rotations (fixed bodies: identity)
+    p_WB: np.ndarray     # (nb,3) frame origins in the world
+    J: np.ndarray        # (6n, nv) stacked LWA joint Jacobians (rows in dof-block order)
 
 
 def kinematics(mb: Multibody, data: pin.Data, q: np.ndarray, jacobian: bool = True) -> Kinematics:
     pin.forwardKinematics(mb.model, data, q)
-    R = np.repeat(np.eye(3)[None], 6, axis=0)
+    nt = mb.n_table
+    R = np.repeat(np.eye(3)[None], nt, axis=0)
     o = mb.origin_ref.copy()
-    nb = mb.n_bodies
-    J = np.zeros((6 * nb, mb.nv))
+    J = np.zeros((6 * mb.n_bodies, mb.nv))
     if jacobian:
         pin.computeJointJacobians(mb.model, data, q)
-    for b in range(6):
-        jid = mb.joint_of_body[b]
-        if jid < 0:
+    for b, body in enumerate(mb.bodies):
+        c = mb.carrier[b]
+        if c < 0:
             continue
-        M = data.oMi[int(jid)]
-        R[b] = M.rotation
-        o[b] = M.translation
-        if jacobian:
+        X = data.oMi[int(mb.joint_of_body[b])]
+        R[b] = X.rotation
+        o[b] = X.translation + X.rotation @ (mb.origin_ref[b] - mb.origin_ref[c])
+        if jacobian and c == b:
             i = mb.dof_of_body[b]
-            J[6 * i:6 * i + 6] = pin.getJointJacobian(mb.model, data, int(jid), pin.LOCAL_WORLD_ALIGNED)
+            J[6 * i:6 * i + 6] = pin.getJointJacobian(mb.model, data, int(mb.joint_of_body[b]), pin.LOCAL_WORLD_ALIGNED)
+    for b, body in enumerate(mb.bodies):
+        if body.kind == "prescribed":
+            Rb, pb = body.pose(R, o)
+            R[b], o[b] = np.asarray(Rb, float), np.asarray(pb, float)
     return Kinematics(np.array(q, float), R, o, J)
 
 
 def points_world(kin: Kinematics, body: np.ndarray, local: np.ndarray) -> np.ndarray:
-    """World positions of body-fixed points: p = o_b + R_b r."""
-    return kin.o[body] + np.einsum("nij,nj->ni", kin.R[body], local)
+    """World positions of body-fixed points: p = p_WB + R_WB r."""
+    return kin.p_WB[body] + np.einsum("nij,nj->ni", kin.R_WB[body], local)
 
 
 def apply_increment(mb: Multibody, kin: Kinematics, delta: np.ndarray, scale: float = 1.0) -> np.ndarray:
-    """New configuration after an absolute increment δ (6nb,) [δo; δθ per body], applied exactly:
-    R_b ← exp(δθ_b) R_b, o_b ← o_b + δo_b (pin.exp3), then the chain coordinates are recovered as the
-    relative joint transforms (SE3 → XYZQUAT). (Integrating J⁻¹δ in chain coordinates agrees only to
-    first order: a finite parent rotation swings the children about the parent's origin.)"""
+    """New configuration after an absolute increment δ (6n,) [δp; δθ per dynamic body], applied
+    exactly: R_WB ← exp(δθ) R_WB, p_WB ← p_WB + δp (pin.exp3), then the chain coordinates are
+    recovered as the relative joint transforms (SE3 → XYZQUAT). (Integrating J⁻¹δ in chain
+    coordinates agrees only to first order: a finite parent rotation swings the children.)"""
     d = scale * np.asarray(delta, float)
     poses = {}
-    for b in range(6):
+    for name in mb.dynamic:
+        b = mb.index[name]
         i = mb.dof_of_body[b]
-        if i < 0:
-            continue
         dd = d[6 * i:6 * i + 6]
-        poses[int(mb.joint_of_body[b])] = pin.SE3(pin.exp3(dd[3:]) @ kin.R[b], kin.o[b] + dd[:3])
+        poses[int(mb.joint_of_body[b])] = pin.SE3(pin.exp3(dd[3:]) @ kin.R_WB[b], kin.p_WB[b] + dd[:3])
     q = np.array(kin.q, float)
     model = mb.model
     for jid, M in poses.items():
@@ -196,60 +295,51 @@ def chain_increment(mb: Multibody, kin: Kinematics, delta: np.ndarray) -> np.nda
 
 
 def absolute_difference(kin0: Kinematics, kin1: Kinematics, mb: Multibody) -> np.ndarray:
-    """Absolute increment from pose set 0 to pose set 1: (o1 − o0, log(R1 R0ᵀ)) per dynamic body."""
+    """Absolute increment from pose set 0 to pose set 1: (p1 − p0, log(R1 R0ᵀ)) per dynamic body."""
     out = np.zeros(6 * mb.n_bodies)
-    for b in range(6):
-        i = mb.dof_of_body[b]
-        if i < 0:
-            continue
-        out[6 * i:6 * i + 3] = kin1.o[b] - kin0.o[b]
-        out[6 * i + 3:6 * i + 6] = pin.log3(kin1.R[b] @ kin0.R[b].T)
+    for i, name in enumerate(mb.dynamic):
+        b = mb.index[name]
+        out[6 * i:6 * i + 3] = kin1.p_WB[b] - kin0.p_WB[b]
+        out[6 * i + 3:6 * i + 6] = pin.log3(kin1.R_WB[b] @ kin0.R_WB[b].T)
     return out
 
 
+def difference_jacobian(kin0: Kinematics, kin1: Kinematics, mb: Multibody) -> np.ndarray:
+    """∂ absolute_difference(kin0, kin1) / ∂δ₁ for an absolute increment δ₁ applied to pose set 1
+    (block diagonal: I on δp, Jlog3(R) Rᵀ on δθ with R = R1 R0ᵀ, since exp(δθ) R = R exp(Rᵀ δθ))."""
+    D = np.eye(6 * mb.n_bodies)
+    for i, name in enumerate(mb.dynamic):
+        b = mb.index[name]
+        Rr = kin1.R_WB[b] @ kin0.R_WB[b].T
+        D[6 * i + 3:6 * i + 6, 6 * i + 3:6 * i + 6] = pin.Jlog3(Rr) @ Rr.T
+    return D
+
+
 def absolute_mass_matrix(mb: Multibody, data: pin.Data, kin: Kinematics) -> np.ndarray:
-    """Rigid-body mass matrix in absolute LWA twist coordinates, M_abs = J⁻ᵀ crba(q) J⁻¹ (block diagonal)."""
+    """Rigid-body mass matrix in absolute LWA twist coordinates, M_abs = J⁻ᵀ crba(q) J⁻¹ (block
+    diagonal; welded bodies' inertias are part of their carrier's joint)."""
     Mq = pin.crba(mb.model, data, kin.q)
     Mq = np.triu(Mq) + np.triu(Mq, 1).T
     Jinv = np.linalg.inv(kin.J)
     return Jinv.T @ Mq @ Jinv
 
 
-def _gravity_terms(mb: Multibody, kin: Kinematics):
-    """(dof index, lever arm r from the joint origin to the COM, weight f = m g) per dynamic body."""
-    g = np.asarray(mb.model.gravity.linear, float)
-    for b, name in enumerate(VERTEBRAE):
+def rigid_damping(mb: Multibody, kin: Kinematics | None = None) -> np.ndarray:
+    """Body-table damping in absolute coordinates: d_t on δp, d_r on δθ at each body's origin; a
+    welded body's damping is lumped on its carrier through the rigid map [I, −[r]×; 0, I]."""
+    n = mb.n_bodies
+    C = np.zeros((6 * n, 6 * n))
+    for b, body in enumerate(mb.bodies):
         i = mb.dof_of_body[b]
-        if i < 0:
+        if i < 0 or body.damping == (0.0, 0.0):
             continue
-        mp = mb.props[name]
-        yield i, kin.R[b] @ (mp.com - mb.origin_ref[b]), mp.mass * g
-
-
-def gravity_wrenches(mb: Multibody, kin: Kinematics) -> np.ndarray:
-    """Gravity as body wrenches (6nb,) at the joint origins: f = m g at the whole-vertebra COM."""
-    W = np.zeros(6 * mb.n_bodies)
-    for i, r, f in _gravity_terms(mb, kin):
-        W[6 * i:6 * i + 3] += f
-        W[6 * i + 3:6 * i + 6] += np.cross(r, f)
-    return W
-
-
-def gravity_tangent(mb: Multibody, kin: Kinematics) -> np.ndarray:
-    """K = −∂W_grav/∂δ (only the rotational geometric part −[f]×[r]×)."""
-    nb = mb.n_bodies
-    K = np.zeros((6 * nb, 6 * nb))
-    for i, r, f in _gravity_terms(mb, kin):
-        K[6 * i + 3:6 * i + 6, 6 * i + 3:6 * i + 6] -= skew(f) @ skew(r)
-    return K
-
-
-def gravity_energy(mb: Multibody, kin: Kinematics) -> float:
-    g = np.asarray(mb.model.gravity.linear, float)
-    E = 0.0
-    for b, name in enumerate(VERTEBRAE):
-        if mb.dof_of_body[b] < 0:
-            continue
-        mp = mb.props[name]
-        E -= mp.mass * g @ (kin.o[b] + kin.R[b] @ (mp.com - mb.origin_ref[b]))
-    return float(E)
+        dt, dr = body.damping
+        D = np.diag([dt] * 3 + [dr] * 3)
+        c = mb.carrier[b]
+        if c != b:
+            r = (mb.origin_ref[b] - mb.origin_ref[c]) if kin is None else kin.p_WB[b] - kin.p_WB[c]
+            G = np.eye(6)
+            G[:3, 3:] = -skew(r)
+            D = G.T @ D @ G
+        C[6 * i:6 * i + 6, 6 * i:6 * i + 6] += D
+    return C

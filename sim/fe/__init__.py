@@ -21,7 +21,7 @@ Public API (SI units throughout; details and derivations in docs/fe.md)::
         csr_indptr, csr_indices (pattern of the 3n×3n K), assembly_op + upper/lower_slots (element
         matrix entries -> CSR data in one sparse mat-vec), node_valence; n_nodes, n_elements, n_dofs, nnz; dofs(nodes) -> dof numbers 3*node+c.
 
-    evaluate(model, x (n,3) m, tangent=True, *, threads=None, block=None) -> SolidResult
+    evaluate(model, x (n,3) m, tangent=True, *, executor=None, block=None) -> SolidResult
     SolidResult: energy J; f_int (3n,) N (= dW/dx, internal force; dof 3*node+c);
         K csr_matrix (3n,3n) N/m (= df/dx, symmetric) or None; J_bar (ne,) = V_e/V0_e;
         pressure (ne,) Pa, tension positive (mean dilatation: p_e = K(J̄_e-1); K = 0 materials: volume

@@ -18,6 +18,7 @@ Materials with K = 0 (Neo-Hookean) are always fully compressible at the Gauss po
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -60,6 +61,7 @@ class SolidModel:
     groups: tuple                 # ((material, element index array | slice), ...)
     n_basis: int                  # 2 (no C basis needed) or 3 (a Mooney–Rivlin material present)
     source: str | None = None     # file(s) the mesh came from, for messages
+    parts: tuple = ()             # element blocks of BLOCK_ELEMENTS (element_parts), set by prepare
 
     @property
     def n_nodes(self) -> int:
@@ -227,12 +229,13 @@ def prepare(X, conn, cell_type: str, material_index, materials, *, element_ids=N
             groups.append((m, idx))
     _readonly(X, conn, mi, eids, dNdX, dNdX_t, GG, wdetJ0, V0, bulk, edofs, indptr, indices, upper_slots,
               lower_slots, lower_src, valence)
-    return SolidModel(X=X, conn=conn, cell_type=cell_type, material_index=mi, materials=materials,
+    model = SolidModel(X=X, conn=conn, cell_type=cell_type, material_index=mi, materials=materials,
                       element_ids=eids, volumetric=volumetric, ref=ref, dNdX=dNdX, dNdX_t=dNdX_t, GG=GG,
                       wdetJ0=wdetJ0, V0=V0, bulk=bulk, edofs=edofs, csr_indptr=indptr, csr_indices=indices,
                       assembly_op=assembly_op, upper_slots=upper_slots, lower_slots=lower_slots,
                       lower_src=lower_src, node_valence=valence, groups=tuple(groups),
                       n_basis=3 if has_mr else 2, source=source)
+    return dataclasses.replace(model, parts=element_parts(model))
 
 
 def _list(ids, n=10) -> str:
@@ -369,77 +372,63 @@ class _Part:
 
 #: elements per vectorised block: keeps the per-block temporaries (~12 kB per hex8) cache-friendly
 BLOCK_ELEMENTS = 256
-_EXECUTORS: dict = {}
 
 
-def _parts(model: SolidModel, block: int) -> list:
+def element_parts(model: SolidModel, block: int = BLOCK_ELEMENTS) -> tuple:
+    """The element blocks of ``model`` (slices with their material groups), derived from the frozen
+    model; :func:`prepare` stores those of :data:`BLOCK_ELEMENTS` in ``SolidModel.parts``."""
     ne = model.n_elements
     if ne <= block:
-        return [(slice(0, ne), model)]
-    cache = model.__dict__.setdefault("_part_cache", {})   # derived views only; the model stays immutable
-    if block not in cache:
-        out = []
-        for s in range(0, ne, block):
-            e = min(ne, s + block)
-            mi = model.material_index[s:e]
-            groups = []
-            for m_i, mat in enumerate(model.materials):
-                idx = np.flatnonzero(mi == m_i)
-                if idx.size == e - s:
-                    groups.append((mat, slice(None)))
-                elif idx.size:
-                    groups.append((mat, idx))
-            # a block without Mooney–Rivlin elements needs neither the C basis nor ∇N_a·∇N_b
-            mr = any(isinstance(mat, MooneyRivlin) for mat, _ in groups)
-            out.append((slice(s, e), _Part(conn=model.conn[s:e], dNdX_t=model.dNdX_t[s:e],
-                                           GG=model.GG[s:e] if mr else None,
-                                           wdetJ0=model.wdetJ0[s:e], V0=model.V0[s:e], bulk=model.bulk[s:e],
-                                           groups=tuple(groups), volumetric=model.volumetric,
-                                           n_basis=3 if mr else 2, ref=model.ref)))
-        cache[block] = out
-    return cache[block]
+        return ((slice(0, ne), model),)
+    out = []
+    for s in range(0, ne, block):
+        e = min(ne, s + block)
+        mi = model.material_index[s:e]
+        groups = []
+        for m_i, mat in enumerate(model.materials):
+            idx = np.flatnonzero(mi == m_i)
+            if idx.size == e - s:
+                groups.append((mat, slice(None)))
+            elif idx.size:
+                groups.append((mat, idx))
+        # a block without Mooney–Rivlin elements needs neither the C basis nor ∇N_a·∇N_b
+        mr = any(isinstance(mat, MooneyRivlin) for mat, _ in groups)
+        out.append((slice(s, e), _Part(conn=model.conn[s:e], dNdX_t=model.dNdX_t[s:e],
+                                       GG=model.GG[s:e] if mr else None,
+                                       wdetJ0=model.wdetJ0[s:e], V0=model.V0[s:e], bulk=model.bulk[s:e],
+                                       groups=tuple(groups), volumetric=model.volumetric,
+                                       n_basis=3 if mr else 2, ref=model.ref)))
+    return tuple(out)
 
 
-def _map(fn, items, threads):
-    if threads <= 1 or len(items) <= 1:
+def _map(fn, items, executor):
+    if executor is None or len(items) <= 1:
         return [fn(it) for it in items]
-    ex = _EXECUTORS.get(threads)
-    if ex is None:
-        from concurrent.futures import ThreadPoolExecutor
-        ex = _EXECUTORS[threads] = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="sim.fe")
-    return list(ex.map(fn, items))
+    return list(executor.map(fn, items))
 
 
-def _default_threads() -> int:
-    import os
-    try:
-        return max(1, int(os.environ.get("LSS_FE_THREADS", "1")))
-    except ValueError:
-        return 1
-
-
-def evaluate(model: SolidModel, x, tangent: bool = True, *, threads: int | None = None,
+def evaluate(model: SolidModel, x, tangent: bool = True, *, executor=None,
              block: int | None = None) -> SolidResult:
     """Energy, internal force f = dW/dx and (optionally) the tangent K = df/dx at coordinates ``x`` (n,3) m.
 
     If any Gauss point has det F <= 0 the state is not admissible: ``energy = inf``, ``f_int`` is NaN,
     ``K`` is None and ``inverted`` lists the element indices; J_bar is still reported.
 
-    Elements are processed in blocks of ``block`` (default :data:`BLOCK_ELEMENTS`) on ``threads``
-    threads (default: environment ``LSS_FE_THREADS`` or 1; numpy releases the GIL in the heavy
-    kernels). Results do not depend on either setting beyond round-off order in the sums.
+    Elements are processed in blocks of ``block`` (default :data:`BLOCK_ELEMENTS`, precomputed in
+    ``model.parts``), serially or on the threads of ``executor`` (a caller-owned
+    ``concurrent.futures`` executor; numpy releases the GIL in the heavy kernels). Results do not
+    depend on either setting beyond round-off order in the sums.
     """
     x = np.asarray(x, dtype=float)
     if x.shape != model.X.shape:
         raise ValueError(f"x has shape {x.shape}, expected {model.X.shape}")
     if not np.isfinite(x).all():
         raise ValueError("x contains non-finite coordinates")
-    threads = _default_threads() if threads is None else max(1, int(threads))
-    parts = _parts(model, int(block or BLOCK_ELEMENTS))
+    parts = model.parts if block is None or int(block) == BLOCK_ELEMENTS else element_parts(model, int(block))
     ne, ng = model.wdetJ0.shape
     nd = model.n_dofs
     m3 = 3 * model.ref.n_nodes
-    kin = _map(lambda sp_: _kinematics_part(sp_[1], x), parts, threads)
+    kin = _map(lambda sp_: _kinematics_part(sp_[1], x), parts, executor)
     J = np.concatenate([k_[2] for k_ in kin]) if len(kin) > 1 else kin[0][2]
     min_detF = float(J.min())
     inverted = np.flatnonzero((J <= 0.0).any(axis=1))
@@ -462,7 +451,7 @@ def evaluate(model: SolidModel, x, tangent: bool = True, *, threads: int | None 
         return _block(part, F, cof, Jp, None if Ke is None else Ke[sl], fe[sl], J_bar[sl], pressure[sl],
                       sigma_m_gp[sl])
 
-    energy = float(sum(_map(run, range(len(parts)), threads)))
+    energy = float(sum(_map(run, range(len(parts)), executor)))
     Kmat = None
     if tangent:
         flat = model.assembly_op @ Ke.reshape(-1)                 # upper slots filled, lower ones 0

@@ -35,8 +35,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import scipy.sparse as sp
+import trimesh.proximity
 
 from sim.bodies.multibody import skew
+from sim.forces.elements import Context, ElementResult
 
 log = logging.getLogger(__name__)
 
@@ -241,8 +244,6 @@ def build_sdf(mesh, lo: np.ndarray, hi: np.ndarray, spacing: float, offset: np.n
 def _signed_distance(mesh, P):
     """Exact signed distance to a closed TriMesh: trimesh closest point; sign from the closest face's
     outward normal, falling back to the generalised winding number where that is ambiguous."""
-    import trimesh.proximity
-
     tm = mesh.to_trimesh()
     c, dist, tri = trimesh.proximity.closest_point(tm, P)
     fn = tm.face_normals[tri]
@@ -320,3 +321,41 @@ def evaluate_contact(grid: SDFGrid, k_node: np.ndarray, X: np.ndarray, R: np.nda
         W[:3] = -fa.sum(0)
         W[3:] = -np.cross(r, fa).sum(0)
     return ContactEval(float(np.sum(W_)), d, f, Kxx, Kxb, Kbx, Kbb, W)
+
+
+# ---------------------------------------------------------------------------- force element
+@dataclass(frozen=True, eq=False)
+class ContactElement:
+    """Penalty contact of the points ``nodes`` of a block with the SDF of table body ``body``
+    (its wrench acts on that body about its frame origin: the body must be dynamic or fixed)."""
+
+    nodes: np.ndarray
+    body: int
+    grid: SDFGrid
+    k_node: np.ndarray
+    name: str = "contact"
+
+    def evaluate(self, ctx: Context, X: np.ndarray, tangent: bool = True) -> ElementResult:
+        kin = ctx.kin
+        ce = evaluate_contact(self.grid, self.k_node, X[self.nodes], kin.R_WB[self.body], kin.p_WB[self.body])
+        npts = len(X)
+        f = np.zeros((npts, 3))
+        f[self.nodes] = ce.f
+        out = ElementResult(energy=ce.energy, f=f, detail=ce)
+        has_dofs = ctx.mb.carrier[self.body] == self.body
+        if has_dofs:
+            out.bodies = (int(self.body),)
+            out.W = ce.W.copy()
+        if tangent:
+            act = np.flatnonzero(np.isfinite(ce.d) & (ce.d < 0))
+            dd = (3 * self.nodes[act][:, None] + np.arange(3)).ravel()
+            rr = np.repeat(dd.reshape(-1, 3), 3, axis=1).ravel()
+            cc = np.tile(dd.reshape(-1, 3), (1, 3)).ravel()
+            out.K = sp.csr_matrix((ce.Kxx[act].ravel(), (rr, cc)), shape=(3 * npts, 3 * npts))
+            if has_dofs:
+                out.Kxb = np.zeros((3 * npts, 6))
+                out.Kbx = np.zeros((6, 3 * npts))
+                out.Kxb[dd] = ce.Kxb[act].reshape(-1, 6)
+                out.Kbx[:, dd] = ce.Kbx[act].transpose(1, 0, 2).reshape(6, -1)
+                out.Kbb = ce.Kbb.copy()
+        return out

@@ -1,14 +1,15 @@
-"""External loads with a ramp factor λ ∈ [0, 1] (spec §5.2).
+"""Gravity and applied loads as force elements (Remus et al. 2021, Sect. 2.4).
 
-* ``moment_Nm`` — a pure moment (world-fixed, as ArtiSynth frame wrenches are, spec §8.11) on a
-  vertebra (default L1). For a pure moment the reference point is irrelevant; it is nominally
-  applied in the vertebral-body-COM load frame of that vertebra, whose axes are given by
-  :func:`moment_in_load_frame`. Sign convention (spec §5.2): +M_y flexion, −M_y extension,
-  +M_x right lateral bending, +M_z axial rotation to the left.
-* ``follower_N`` — total follower load F_FL; tension F_FL/2 per side through the 6 body-fixed
-  particles (a path force with potential T·l, see sim.forces.springs).
-* ``point_forces`` — world-fixed forces at body-fixed points.
-* Gravity and ligament pre-tension are *not* ramped: they define the reference (settled) state.
+* :class:`LoadCase` — a pure moment (world-fixed, as ArtiSynth frame wrenches are) on a vertebra
+  (default L1), the follower load F_FL (tension F_FL/2 per side through 6 body-fixed particles, the
+  :class:`sim.forces.springs.FollowerPath` element of the model) and world-fixed point forces, all
+  ramped by the load factor λ of :class:`sim.forces.elements.StepInputs` (the follower load can be
+  held at its full value instead, ``follower_ramped=False``). For a pure moment the reference point
+  is irrelevant; its direction is an axis of the vertebral-body-COM load frame of that vertebra
+  (:func:`moment_in_load_frame`). Signs: +M_y flexion, −M_y extension, +M_x right lateral bending,
+  +M_z axial rotation to the left.
+* Gravity (:class:`BodyGravity` on the rigid bodies, :class:`NodalGravity` on lumped FE node
+  masses) and ligament pre-tension are *not* ramped: they define the reference (settled) state.
 """
 from __future__ import annotations
 
@@ -16,20 +17,21 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sim.bodies.multibody import VERTEBRAE, Kinematics, skew
+from sim.bodies.multibody import Multibody, skew
+from sim.forces.elements import Context, ElementResult
 
 
 @dataclass(frozen=True)
 class PointForce:
     body: str
     point_ref: tuple          # world point at the reference configuration [m]
-    force: tuple              # world force [N]
+    force: tuple              # world force [N] at λ = 1
 
 
 @dataclass(frozen=True)
 class LoadCase:
     name: str = "unloaded"
-    moment_Nm: tuple = (0.0, 0.0, 0.0)        # world moment [N m]
+    moment_Nm: tuple = (0.0, 0.0, 0.0)        # world moment [N m] at λ = 1
     moment_body: str = "L1"
     follower_N: float = 0.0
     point_forces: tuple = field(default_factory=tuple)
@@ -40,7 +42,7 @@ def moment_in_load_frame(model, magnitude_Nm: float, direction: str, body: str =
     """World moment vector for a moment about an axis of the body's load frame at the reference.
 
     ``direction``: flexion (+y), extension (−y), right_lateral_bending (+x), left_lateral_bending (−x),
-    left_axial_rotation (+z), right_axial_rotation (−z) — spec §5.2 sign table.
+    left_axial_rotation (+z), right_axial_rotation (−z).
     """
     axes = {"flexion": (1, 1.0), "extension": (1, -1.0), "right_lateral_bending": (0, 1.0),
             "left_lateral_bending": (0, -1.0), "left_axial_rotation": (2, 1.0), "right_axial_rotation": (2, -1.0)}
@@ -51,28 +53,104 @@ def moment_in_load_frame(model, magnitude_Nm: float, direction: str, body: str =
     return tuple(float(x) for x in s * magnitude_Nm * R0[:, k])
 
 
-def external_wrenches(model, kin: Kinematics, load: LoadCase, lam: float):
-    """Stacked body wrenches (6nb,) of the ramped moment and point forces and their tangent −∂W/∂δ."""
-    mb = model.mb
-    nb = mb.n_bodies
-    W = np.zeros(6 * nb)
-    K = np.zeros((6 * nb, 6 * nb))
-    i = mb.dof_of_body[VERTEBRAE.index(load.moment_body)]
-    if i >= 0:
-        W[6 * i + 3:6 * i + 6] += lam * np.asarray(load.moment_Nm, float)
+# ------------------------------------------------------------------------------ body elements
+@dataclass(frozen=True, eq=False)
+class BodyGravity:
+    """Weight m g of every table body with a mass and a dynamic carrier, at its COM (welded bodies
+    act on their carrier), as wrenches about the carrier's frame origin."""
+
+    name: str = "gravity"
+
+    def evaluate(self, ctx: Context, tangent: bool = True) -> ElementResult:
+        mb: Multibody = ctx.mb
+        kin = ctx.kin
+        g = np.asarray(mb.model.gravity.linear, float)
+        n = mb.n_bodies
+        W = np.zeros(6 * n)
+        K = np.zeros((6 * n, 6 * n)) if tangent else None
+        E = 0.0
+        for b, body in enumerate(mb.bodies):
+            i = mb.dof_of_body[b]
+            if i < 0 or body.mass <= 0:
+                continue
+            com = body.origin_ref if body.com_ref is None else np.asarray(body.com_ref, float)
+            c = mb.carrier[b]
+            r = kin.R_WB[b] @ (com - mb.origin_ref[b]) + kin.p_WB[b] - kin.p_WB[c]   # carrier origin -> COM
+            f = body.mass * g
+            W[6 * i:6 * i + 3] += f
+            W[6 * i + 3:6 * i + 6] += np.cross(r, f)
+            if tangent:
+                K[6 * i + 3:6 * i + 6, 6 * i + 3:6 * i + 6] -= skew(f) @ skew(r)
+            E -= float(f @ (kin.p_WB[c] + r))
+        return ElementResult(energy=E, W=W, Kbb=K)
+
+
+@dataclass(frozen=True, eq=False)
+class NodalGravity:
+    """Weight of lumped point masses (FE nodes) of a block."""
+
+    mass: np.ndarray                           # (np,) [kg]
+    name: str = "gravity"
+
+    def evaluate(self, ctx: Context, X: np.ndarray, tangent: bool = True) -> ElementResult:
+        g = np.asarray(ctx.mb.model.gravity.linear, float)
+        return ElementResult(energy=-float(np.sum(self.mass * (X @ g))), f=self.mass[:, None] * g)
+
+
+@dataclass(frozen=True, eq=False)
+class WorldMoment:
+    """World-fixed moment λ M on a body (an ArtiSynth frame wrench)."""
+
+    body: int
+    moment_Nm: np.ndarray
+    name: str = "moment"
+
+    def evaluate(self, ctx: Context, tangent: bool = True) -> ElementResult:
+        mb = ctx.mb
+        n = mb.n_bodies
+        W = np.zeros(6 * n)
+        dW = np.zeros((6 * n, 1))
+        i = mb.dof_of_body[self.body]
+        if i >= 0:
+            W[6 * i + 3:6 * i + 6] += ctx.inputs.load_factor * self.moment_Nm
+            dW[6 * i + 3:6 * i + 6, 0] = self.moment_Nm
+        return ElementResult(W=W, Kbb=np.zeros((6 * n, 6 * n)) if tangent else None,
+                             d_inputs={"load_factor": (None, dW)})
+
+
+@dataclass(frozen=True, eq=False)
+class PointLoad:
+    """World-fixed force λ F at a body-fixed point (reference world position ``point_ref``)."""
+
+    body: int
+    point_ref: np.ndarray
+    force: np.ndarray
+    name: str = "point force"
+
+    def evaluate(self, ctx: Context, tangent: bool = True) -> ElementResult:
+        mb, kin = ctx.mb, ctx.kin
+        n = mb.n_bodies
+        W = np.zeros(6 * n)
+        K = np.zeros((6 * n, 6 * n)) if tangent else None
+        dW = np.zeros((6 * n, 1))
+        i = mb.dof_of_body[self.body]
+        if i >= 0:
+            c = mb.carrier[self.body]
+            r = kin.R_WB[self.body] @ (self.point_ref - mb.origin_ref[self.body]) + kin.p_WB[self.body] - kin.p_WB[c]
+            f = ctx.inputs.load_factor * self.force
+            W[6 * i:6 * i + 3] += f
+            W[6 * i + 3:6 * i + 6] += np.cross(r, f)
+            dW[6 * i:6 * i + 3, 0] = self.force
+            dW[6 * i + 3:6 * i + 6, 0] = np.cross(r, self.force)
+            if tangent:
+                K[6 * i + 3:6 * i + 6, 6 * i + 3:6 * i + 6] -= skew(f) @ skew(r)
+        return ElementResult(W=W, Kbb=K, d_inputs={"load_factor": (None, dW)})
+
+
+def applied_load_elements(mb: Multibody, load: LoadCase) -> tuple:
+    """Body elements of a load case (the moment and the point forces; the follower load is the
+    model's FollowerPath element, which reads the load case itself)."""
+    out = [WorldMoment(mb.body_index(load.moment_body), np.asarray(load.moment_Nm, float))]
     for pf in load.point_forces:
-        b = VERTEBRAE.index(pf.body)
-        i = mb.dof_of_body[b]
-        if i < 0:
-            continue
-        r = kin.R[b] @ (np.asarray(pf.point_ref, float) - mb.origin_ref[b])
-        f = lam * np.asarray(pf.force, float)
-        W[6 * i:6 * i + 3] += f
-        W[6 * i + 3:6 * i + 6] += np.cross(r, f)
-        K[6 * i + 3:6 * i + 6, 6 * i + 3:6 * i + 6] -= skew(f) @ skew(r)
-    return W, K
-
-
-def load_scales(load: LoadCase, lam: float) -> dict:
-    """Tension scale of the load-driven strand sets (the follower load: T = λ F_FL / 2 per side)."""
-    return {"FL": (lam if load.follower_ramped else 1.0) * float(load.follower_N)}
+        out.append(PointLoad(mb.body_index(pf.body), np.asarray(pf.point_ref, float), np.asarray(pf.force, float)))
+    return tuple(out)

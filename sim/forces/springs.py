@@ -26,6 +26,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from sim.forces.elements import Context, ElementResult
+
 
 # ----------------------------------------------------------------------------------------- laws
 @dataclass(frozen=True)
@@ -97,11 +99,11 @@ class TableLaw:
 
 @dataclass(frozen=True)
 class ConstantTension:
-    tension: np.ndarray            # (ns,) [N] at ramp factor 1
+    tension: np.ndarray            # (ns,) [N] per unit gain (the element scales it)
 
-    def evaluate(self, l: np.ndarray, scale: float = 1.0):
-        T = scale * np.broadcast_to(self.tension, l.shape)
-        return T * l, T.copy(), np.zeros_like(l)
+    def evaluate(self, l: np.ndarray):
+        T = np.broadcast_to(self.tension, l.shape).astype(float)
+        return T * l, T, np.zeros_like(l)
 
 
 # -------------------------------------------------------------------------------- strand sets
@@ -133,7 +135,8 @@ def lengths(X: np.ndarray, index: np.ndarray) -> np.ndarray:
 
 
 def evaluate_strands(s: StrandSet, X: np.ndarray, tangent: bool = True, scale: float = 1.0) -> StrandResult:
-    """Energy, point forces and tangent of one strand set on points X (np, 3)."""
+    """Energy, point forces and tangent of one strand set on points X (np, 3); ``scale`` is a force
+    gain on the law (energy, tension and its derivative are multiplied by it)."""
     idx = s.index
     ns, m = idx.shape
     npts = X.shape[0]
@@ -143,10 +146,9 @@ def evaluate_strands(s: StrandSet, X: np.ndarray, tangent: bool = True, scale: f
     u = seg / ell_safe[..., None]
     u[ell <= 0] = 0.0
     l = ell.sum(axis=1)
-    if isinstance(s.law, ConstantTension):
-        W, T, dT = s.law.evaluate(l, scale)
-    else:
-        W, T, dT = s.law.evaluate(l)
+    W, T, dT = s.law.evaluate(l)
+    if scale != 1.0:
+        W, T, dT = scale * W, scale * T, scale * dT
     # g = ∂l/∂P_j = u_{j-1} − u_j
     g = np.zeros((ns, m, 3))
     g[:, 1:] += u
@@ -193,3 +195,42 @@ def fibre_areas(volume_an_m3: float, fractions: np.ndarray, total_lengths_m: np.
 
 def strand_energy(s: StrandSet, X: np.ndarray, scale: float = 1.0) -> float:
     return evaluate_strands(s, X, tangent=False, scale=scale).energy
+
+
+# ------------------------------------------------------------------------------ force elements
+@dataclass(frozen=True, eq=False)
+class StrandElement:
+    """Passive strands of a block (ligaments, annulus fibres): the law alone sets the tension."""
+
+    strands: StrandSet
+
+    @property
+    def name(self) -> str:
+        return self.strands.name
+
+    def evaluate(self, ctx: Context, X: np.ndarray, tangent: bool = True) -> ElementResult:
+        r = evaluate_strands(self.strands, X, tangent=tangent)
+        return ElementResult(energy=r.energy, f=r.f, K=r.K, detail=r)
+
+
+@dataclass(frozen=True, eq=False)
+class FollowerPath:
+    """Follower-load paths (constant-tension strands through body-fixed particles; Remus et al.
+    2021, Sect. 2.4: two SimpleAxialMuscles without stiffness or damping). The gain is the load
+    case's follower force F_FL, ramped by the load factor λ unless ``load.follower_ramped`` is
+    False (then held at F_FL); d/dλ of the forces is reported as input "load_factor"."""
+
+    strands: StrandSet
+
+    @property
+    def name(self) -> str:
+        return self.strands.name
+
+    def evaluate(self, ctx: Context, X: np.ndarray, tangent: bool = True) -> ElementResult:
+        F = float(ctx.load.follower_N)
+        ramped = bool(ctx.load.follower_ramped)
+        lam = float(ctx.inputs.load_factor)
+        r = evaluate_strands(self.strands, X, tangent=tangent, scale=(lam if ramped else 1.0) * F)
+        unit = evaluate_strands(self.strands, X, tangent=False, scale=F).f if ramped else np.zeros_like(X)
+        return ElementResult(energy=r.energy, f=r.f, K=r.K, d_inputs={"load_factor": (unit[..., None], None)},
+                             detail=r)

@@ -24,7 +24,6 @@ from pathlib import Path
 import numpy as np
 
 from sim import fe
-from sim.bodies.multibody import VERTEBRAE
 from sim.model.spine import LEVEL_BODIES, SpineModel
 
 
@@ -51,9 +50,9 @@ def relative_rotations(model: SpineModel, kin, kin_ref) -> dict:
     """Level -> (flexion, lateral_bending, axial_rotation) [deg] relative to the reference state."""
     out = {}
     for lv, (up, lo, R0) in segment_frames(model).items():
-        iu, il = VERTEBRAE.index(up), VERTEBRAE.index(lo)
-        Rrel = (kin.R[il] @ R0).T @ (kin.R[iu] @ R0)
-        Rref = (kin_ref.R[il] @ R0).T @ (kin_ref.R[iu] @ R0)
+        iu, il = model.mb.body_index(up), model.mb.body_index(lo)
+        Rrel = (kin.R_WB[il] @ R0).T @ (kin.R_WB[iu] @ R0)
+        Rref = (kin_ref.R_WB[il] @ R0).T @ (kin_ref.R_WB[iu] @ R0)
         out[lv] = tuple(np.degrees(cardan_yxz(Rref.T @ Rrel)))
     return out
 
@@ -98,8 +97,7 @@ def summarise(model: SpineModel, asm, kin_ref) -> dict:
     rot = relative_rotations(model, asm.kin, kin_ref)
     res = {"rotation_deg": rot, "idp_Pa": {}, "idp_all_elements_Pa": {}, "facet_force_N": {},
            "facet_resultant_N": {}, "ligament_force_N": {}, "penetration_max_m": {}, "disc_height_m": {},
-           "vertebra_origin_m": {name: asm.kin.o[b].tolist() for b, name in enumerate(VERTEBRAE)
-                                 if model.mb.dof_of_body[b] >= 0}}
+           "vertebra_origin_m": {name: asm.kin.p_WB[model.mb.body_index(name)].tolist() for name in model.mb.dynamic}}
     for blk, ev in zip(model.blocks, asm.blocks):
         if blk.kind == "disc":
             res["disc_height_m"][blk.level] = disc_height(blk, ev.X)

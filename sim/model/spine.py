@@ -22,12 +22,16 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sim import fe
-from sim.forces.contact import SDFGrid, build_sdf, extruded_facet, legacy_facet
-from sim.bodies.multibody import VERTEBRAE, Multibody, add_point_frame, build_multibody, mass_properties
-from sim.forces.springs import RADIAL_FRACTIONS, ConstantTension, StrandSet, TableLaw, UWLaw, fibre_areas, lengths
+from sim.bodies.multibody import Body, Multibody, PointFrame, build_multibody, mass_properties
+from sim.forces.contact import ContactElement, SDFGrid, build_sdf, extruded_facet, legacy_facet
+from sim.forces.elements import SolidElement
+from sim.forces.loads import BodyGravity, NodalGravity
+from sim.forces.springs import (RADIAL_FRACTIONS, ConstantTension, FollowerPath, StrandElement, StrandSet, TableLaw,
+                                UWLaw, fibre_areas, lengths)
 
 log = logging.getLogger(__name__)
 
+VERTEBRAE = ("L1", "L2", "L3", "L4", "L5", "S1")       # body table order of the spine (index 0..5)
 LEVELS = ("L12", "L23", "L34", "L45", "L51")
 LEVEL_BODIES = {"L12": ("L1", "L2"), "L23": ("L2", "L3"), "L34": ("L3", "L4"), "L45": ("L4", "L5"),
                 "L51": ("L5", "S1")}
@@ -46,7 +50,8 @@ FRAME_AXES = {"L1": ((0.963, 0.005, 0.269), (-0.269, -0.002, 0.963)),
 
 NP_DENSITY, AN_DENSITY, FACET_DENSITY = 1000.0, 1200.0, 1e-8      # kg/m³ spec §1.3
 FIBRE_NODE_DAMPING = 10.0                                        # N s/m spec §3.4
-RB_DAMPING = {"L1": (0.4, 0.2), "L2": (0.2, 0.1), "L3": (0.2, 0.1), "L4": (0.2, 0.1), "L5": (0.2, 0.1)}  # §4.4
+#: rigid-body damping (translational N s/m, rotational N m s/rad) of the vertebrae, §4.4
+VERTEBRA_DAMPING = {"L1": (0.4, 0.2), "L2": (0.2, 0.1), "L3": (0.2, 0.1), "L4": (0.2, 0.1), "L5": (0.2, 0.1)}
 
 
 @dataclass(frozen=True)
@@ -65,6 +70,17 @@ class SpineOptions:
     gravity: bool = True
     volumetric: str = "mean_dilatation"
 
+    @classmethod
+    def from_mapping(cls, cfg) -> "SpineOptions":
+        """From a schema-validated ``passive:`` section (every key of :data:`SPINE_CONFIG_KEYS` present)."""
+        conv = {"facet_variant": str, "contact_stiffness_Pa_per_m": float, "sdf_spacing_m": float,
+                "sdf_margin_m": float}
+        return cls(**{k: conv[k](cfg[k]) for k in SPINE_CONFIG_KEYS})
+
+
+#: options of SpineOptions that are keys of the ``passive:`` config section (schema defaults)
+SPINE_CONFIG_KEYS = ("facet_variant", "contact_stiffness_Pa_per_m", "sdf_spacing_m", "sdf_margin_m")
+
 
 @dataclass(frozen=True)
 class ContactSpec:
@@ -80,7 +96,7 @@ class Block:
     kind: str                        # disc | facet | ligaments | follower
     level: str | None
     X0: np.ndarray                   # (np,3) reference world coordinates
-    body: np.ndarray                 # (np,) -1 free, else vertebra index 0..5
+    body: np.ndarray                 # (np,) -1 free, else body-table index
     local: np.ndarray                # (np,3) body-frame coordinates of attached points
     free: np.ndarray                 # (nf,) free point indices
     n_fe: int                        # points [0, n_fe) are the solid's nodes
@@ -90,9 +106,10 @@ class Block:
     mass: np.ndarray                 # (np,) lumped nodal mass [kg]
     point_damping: np.ndarray        # (np,) extra point damping [N s/m]
     stiffness_damping: float         # Rayleigh β [s]
-    bodies: tuple[int, ...]          # dynamic vertebrae touched (body indices), block rigid order
-    att_dyn: np.ndarray              # attached point indices on dynamic vertebrae
+    bodies: tuple[int, ...]          # carrier bodies touched (table indices, with unknowns), block rigid order
+    att_dyn: np.ndarray              # attached point indices on bodies with unknowns (own or carrier's)
     att_slot: np.ndarray             # their block rigid slot (index into bodies)
+    elements: tuple = ()             # point force elements (sim.forces.elements) summed on the points
     info: dict = field(default_factory=dict)
 
     @property
@@ -108,6 +125,7 @@ class Block:
 class SpineModel:
     mb: Multibody
     blocks: tuple[Block, ...]
+    body_elements: tuple             # body force elements (gravity, ...) summed on the rigid unknowns
     options: SpineOptions
     frames: dict                     # vertebra -> (origin (3,), R0 (3,3)) load/segment frame at reference
     disc_area: dict                  # level -> disc mid-plane cross-section area [m²]
@@ -129,7 +147,7 @@ class SpineModel:
         raise KeyError(name)
 
     def body_slot(self, name: str) -> int:
-        return int(self.mb.dof_of_body[VERTEBRAE.index(name)])
+        return int(self.mb.dof_of_body[self.mb.body_index(name)])
 
 
 # ------------------------------------------------------------------------------- helpers
@@ -141,16 +159,28 @@ def _lumped(n, conn, vol, rho):
 
 
 def _finish_block(mb: Multibody, name, kind, level, X0, body, free, n_fe, solid, strands, contact, mass,
-                  damping, beta, info):
+                  damping, beta, info, gravity: bool = True, strand_element=StrandElement):
     body = np.asarray(body, np.int64)
     local = np.zeros_like(X0)
     att = np.flatnonzero(body >= 0)
     local[att] = mb.local(body[att], X0[att])
-    dyn = [b for b in range(6) if mb.dof_of_body[b] >= 0 and (np.any(body == b) or (contact is not None and contact.body == b))]
-    att_dyn = att[mb.dof_of_body[body[att]] >= 0]
-    slot = np.array([dyn.index(b) for b in body[att_dyn]], np.int64)
+    carriers = set(int(c) for c in mb.carrier[body[att]] if c >= 0)
+    if contact is not None and mb.carrier[contact.body] == contact.body:
+        carriers.add(int(contact.body))
+    dyn = sorted(carriers)
+    att_dyn = att[mb.carrier[body[att]] >= 0]
+    slot = np.array([dyn.index(int(mb.carrier[b])) for b in body[att_dyn]], np.int64)
+    elements = []
+    if solid is not None:
+        elements.append(SolidElement("solid", solid, name))
+    for st in strands:
+        elements.append(strand_element(st))
+    if gravity and np.any(mass > 0):
+        elements.append(NodalGravity(mass))
+    if contact is not None:
+        elements.append(ContactElement(contact.nodes, contact.body, contact.grid, contact.k_node))
     return Block(name, kind, level, X0, body, local, np.asarray(free, np.int64), n_fe, solid, tuple(strands), contact,
-                 mass, damping, beta, tuple(dyn), att_dyn, slot, info)
+                 mass, damping, beta, tuple(dyn), att_dyn, slot, tuple(elements), info)
 
 
 _HEX_FACES = np.array([[0, 1, 2, 3], [4, 5, 6, 7], [0, 1, 5, 4], [1, 2, 6, 5], [2, 3, 7, 6], [3, 0, 4, 7]])
@@ -194,7 +224,19 @@ def build_spine_model(data, options: SpineOptions = SpineOptions()) -> SpineMode
         if lv not in LEVELS:
             raise ValueError(f"unknown level {lv!r}, expected one of {LEVELS}")
     props = {v: mass_properties(data.vertebrae[v].whole, data.vertebrae[v].body) for v in VERTEBRAE}
-    mb = build_multibody(props, options.dynamic)
+    table = vertebra_bodies(props, options.dynamic)
+    verts_fl = [v for v in VERTEBRAE if any(v in LEVEL_BODIES[lv] for lv in levels)] if options.follower else []
+    pframes = []
+    for sgn, side in ((+1.0, "l"), (-1.0, "r")):
+        for v in verts_fl:
+            x, y, z = FOLLOWER_POINTS_MM[v]
+            if v in options.dynamic:
+                pframes.append(PointFrame(f"FL_{v}_{side}", v, tuple(np.array([x, sgn * y, z]) * 1e-3)))
+    for v in FRAME_AXES:
+        if v in options.dynamic:
+            pframes.append(PointFrame(f"{v}_load_frame", v, tuple(props[v].body_com)))
+    mb = build_multibody(table, pframes)
+    G = options.gravity
     blocks = []
     disc_area, disc_normal, disc_centre = {}, {}, {}
     discs = {d.level: d for d in data.discs}
@@ -251,7 +293,8 @@ def build_spine_model(data, options: SpineOptions = SpineOptions()) -> SpineMode
         blocks.append(_finish_block(mb, f"disc {lv}", "disc", lv, X0, body, np.flatnonzero(body < 0), N, solid,
                                     strands, None, mass, damp, 0.0,
                                     {"np_nodes": np.asarray(d.np_nodes), "upper": d.upper, "lower": d.lower,
-                                     "top_nodes": np.asarray(d.top_nodes), "bottom_nodes": np.asarray(d.bottom_nodes)}))
+                                     "top_nodes": np.asarray(d.top_nodes), "bottom_nodes": np.asarray(d.bottom_nodes)},
+                                    gravity=G))
     if options.facets:
         for fj in data.facets:
             if fj.level not in levels:
@@ -273,7 +316,8 @@ def build_spine_model(data, options: SpineOptions = SpineOptions()) -> SpineMode
             mass = _lumped(len(fm.coords), fm.conn, vol, FACET_DENSITY)
             blocks.append(_finish_block(mb, f"facet {fj.level}{fj.side}", "facet", fj.level, fm.coords, body,
                                         fm.free, len(fm.coords), solid, (), cs, mass, np.zeros(len(fm.coords)), 0.1,
-                                        {"upper": fj.upper, "lower": fj.lower, "side": fj.side, "variant": fm.variant}))
+                                        {"upper": fj.upper, "lower": fj.lower, "side": fj.side, "variant": fm.variant},
+                                        gravity=G))
     if options.ligaments:
         for lv in levels:
             ligs = [lg for lg in data.ligaments_2p if lg.level == lv]
@@ -291,9 +335,9 @@ def build_spine_model(data, options: SpineOptions = SpineOptions()) -> SpineMode
                 strands.append(StrandSet(lg.name, idx, UWLaw.from_geometry(L_geo, lg.eps_r, lg.eps_t, lg.k_N)))
             X0 = np.vstack(P)
             blocks.append(_finish_block(mb, f"ligaments {lv}", "ligaments", lv, X0, np.concatenate(body), [], 0, None,
-                                        strands, None, np.zeros(npts), np.zeros(npts), 0.0, {}))
+                                        strands, None, np.zeros(npts), np.zeros(npts), 0.0, {}, gravity=G))
     if options.follower:
-        verts = [v for v in VERTEBRAE if any(v in LEVEL_BODIES[lv] for lv in levels)]
+        verts = verts_fl
         pts, body = [], []
         for sgn in (+1.0, -1.0):                               # left, right
             for v in verts:
@@ -305,16 +349,29 @@ def build_spine_model(data, options: SpineOptions = SpineOptions()) -> SpineMode
         X0 = np.array(pts)
         blocks.append(_finish_block(mb, "follower", "follower", None, X0, np.array(body), [], 0, None,
                                     (StrandSet("FL", idx, ConstantTension(np.array([0.5, 0.5]))),), None,
-                                    np.zeros(2 * m), np.zeros(2 * m), 0.0, {"vertebrae": tuple(verts)}))
-        for v, p in zip(verts + verts, pts):
-            if mb.dof_of_body[VERTEBRAE.index(v)] >= 0:
-                add_point_frame(mb, f"FL_{v}_{'l' if p[1] > 0 else 'r'}", v, p)
+                                    np.zeros(2 * m), np.zeros(2 * m), 0.0, {"vertebrae": tuple(verts)}, gravity=G,
+                                    strand_element=FollowerPath))
     frames = {}
     for v, (ax, az) in FRAME_AXES.items():
         Xa = np.asarray(ax, float); Xa /= np.linalg.norm(Xa)
         Za = np.asarray(az, float); Za -= Xa * (Za @ Xa); Za /= np.linalg.norm(Za)
         R0 = np.column_stack([Xa, np.cross(Za, Xa), Za])
         frames[v] = (mb.origin_ref[VERTEBRAE.index(v)].copy(), R0)
-        if mb.dof_of_body[VERTEBRAE.index(v)] >= 0:
-            add_point_frame(mb, f"{v}_load_frame", v, frames[v][0])
-    return SpineModel(mb, tuple(blocks), options, frames, disc_area, disc_normal, disc_centre)
+    body_elements = (BodyGravity(),) if G else ()
+    return SpineModel(mb, tuple(blocks), body_elements, options, frames, disc_area, disc_normal, disc_centre)
+
+
+def vertebra_bodies(props: dict, dynamic: tuple[str, ...]) -> tuple[Body, ...]:
+    """Body table of the lumbar spine: L1…L5 dynamic (those in ``dynamic``; the others fixed), S1
+    fixed. Each dynamic vertebra's joint parent is the next dynamic vertebra below it (or the
+    ground); frame origin = vertebral-body COM; mass properties and damping (§4.4) per row."""
+    rows = []
+    for k, v in enumerate(VERTEBRAE):
+        mp = props[v]
+        dyn = v in dynamic and v != "S1"
+        below = [w for w in VERTEBRAE[k + 1:5] if w in dynamic]
+        rows.append(Body(v, "dynamic" if dyn else "fixed", np.asarray(mp.body_com, float), mass=float(mp.mass),
+                         com_ref=np.asarray(mp.com, float), inertia=np.asarray(mp.inertia, float),
+                         damping=VERTEBRA_DAMPING.get(v, (0.0, 0.0)) if dyn else (0.0, 0.0),
+                         parent=below[0] if (dyn and below) else None))
+    return tuple(rows)

@@ -1,27 +1,35 @@
-"""One residual/tangent routine for the coupled rigid–FE spine, a static Newton solver and an
-implicit backward-Euler step, both with static condensation per block.
+"""One residual/tangent routine for the coupled rigid–FE spine, a static Newton solver, an implicit
+backward-Euler step and the excitation response of a step, all with static condensation per block.
 
-**Unknowns.** Absolute rigid increments δ_r (6 per dynamic vertebra: δo, δθ in world axes, see
-sim.bodies.multibody) and the positions of the free FE nodes of every block. Residual R = sum of all forces
-(internal + external [+ inertial/damping]); tangent K = −∂R/∂(δ_r, δu). The rigid increment is
-applied as ``q ← pin.integrate(q, J⁻¹ δ_r)``, which moves every body by exactly δ_r to first order,
-so K is the exact derivative of R along the update (checked by finite differences in the tests).
+Pinocchio style: a frozen model (sim.model.spine.SpineModel), a per-run :class:`Workspace`
+(Pinocchio ``Data``, factorisations, counters) and an immutable :class:`State`; every function is
+``f(model, workspace, state, ...)`` and returns new states.
 
-**Condensation.** A block (disc, facet) couples its n_f free nodes only to the ≤ 2 vertebrae it
+**Unknowns.** Absolute rigid increments δ_r (6 per dynamic body: δp, δθ in world axes, see
+sim.bodies.multibody) and the positions of the free FE nodes of every block. Residual R = sum of
+the generalised forces of all force elements (sim.forces.elements) [+ inertial/damping terms];
+tangent K = −∂R/∂(δ_r, δu). The rigid increment is applied exactly on SE(3), so K is the exact
+derivative of R along the update (checked by finite differences in the tests).
+
+**Condensation.** A block (disc, facet) couples its n_f free nodes only to the ≤ 2 bodies it
 touches: per block, K_ff is factorised once (scipy ``splu``), Z = K_ff⁻¹ K_fr (n_f × 12) and
 y = K_ff⁻¹ R_f give the Schur complement S = K_rr − K_rf Z and r = R_r − K_rf y on the 12 rigid
-coordinates. The 6n_b × 6n_b rigid system Σ S + K_ext is solved densely, then δ_f = y − Z δ_r.
+coordinates. The 6n × 6n rigid system A = Σ S + K_ext is solved densely, then δ_f = y − Z δ_r.
+:func:`solve_condensed` accepts matrix right-hand sides; :func:`solve_rigid` is the exact solve
+for rigid-only right-hand sides (R_f = 0), A⁻¹ B for many columns at once.
 
 **Reuse.** The factors (splu per block, Z, K_rf, and the LU of the rigid system) are kept in the
 workspace. A Newton iteration refactorises only if the previous iteration reduced the residual by
 less than the factor ``refactor_ratio`` (modified Newton), after a load-step cut-back, or when the
-first iteration of a load step / time step starts; otherwise it reuses them and only assembles the
-residual. Time steps reuse the factors of the previous step in the same way.
+first iteration of a load step / time step starts without factors; otherwise it reuses them and
+only assembles the residual.
 """
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -31,81 +39,112 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from sim import fe
-from sim.forces.contact import evaluate_contact
-from sim.forces.loads import LoadCase, external_wrenches, load_scales
-from sim.bodies.multibody import (Kinematics, absolute_difference, absolute_mass_matrix, apply_increment, gravity_energy,
-                        gravity_tangent, gravity_wrenches, kinematics, points_world, skew)
-from sim.model.spine import RB_DAMPING, SpineModel
-from sim.forces.springs import evaluate_strands
+from sim.bodies.multibody import (Kinematics, absolute_difference, absolute_mass_matrix, apply_increment,
+                                  difference_jacobian, kinematics, points_world, rigid_damping, skew)
+from sim.forces.elements import Context, ElementResult, InvertedElementError, StepInputs, pad_square
+from sim.forces.loads import LoadCase, applied_load_elements
+from sim.model.spine import SpineModel
 
 log = logging.getLogger(__name__)
 L_REF = 0.01            # m: moments are compared with forces as M / L_REF in the residual norm
+ALPHA_RAYLEIGH = 2.0    # mass damping on FE nodes [1/s], ArtiSynth FemModel3d default of the disc parts (§3.7)
 
-
-class InvertedElementError(RuntimeError):
-    def __init__(self, block: str, elements):
-        self.block = block
-        self.elements = np.asarray(elements)
-        super().__init__(f"{block}: element(s) with det F <= 0: {self.elements[:10].tolist()}"
-                         + (" ..." if self.elements.size > 10 else ""))
+__all__ = ["ConvergenceError", "StepFailed", "InvertedElementError", "SolverOptions", "State", "Workspace",
+           "StepInputs", "initial_state", "new_workspace", "assemble", "factorise", "solve_condensed", "solve_rigid",
+           "solve_static", "implicit_step", "excitation_response", "reference_state", "tangent_product"]
 
 
 class ConvergenceError(RuntimeError):
     pass
 
 
-@dataclass
+class StepFailed(ConvergenceError):
+    """An implicit step did not converge, also after cutting the time step back; the state was not advanced."""
+
+    def __init__(self, message: str, history=()):
+        self.history = list(history)
+        super().__init__(message)
+
+
+#: options of SolverOptions that are keys of the ``passive:`` config section (schema defaults)
+CONFIG_KEYS = ("tol_force_N", "max_iterations", "load_steps", "min_step", "refactor_ratio")
+
+
+@dataclass(frozen=True)
 class SolverOptions:
+    """Newton / load-stepping options. The defaults of :data:`CONFIG_KEYS` equal those of
+    workflow/schemas/passive.schema.yaml (asserted by a test)."""
+
     tol_force_N: float = 1e-3
     max_iterations: int = 25
-    # 7.5 N m flexion + 500 N FL from the reference: 3 steps need 22 factorisations, 4: 27, 2: 54 (cut-backs)
-    load_steps: int = 3
+    load_steps: int = 2
     min_step: float = 1.0 / 256
     refactor_ratio: float = 0.2
     line_search: int = 6
     max_rotation_rad: float = 0.1
     max_translation_m: float = 1.0e-2
     predictor: bool = False
-    overshoot: float = 0.5      # line search tolerance on G(α)/G(0), see _line_search
-    alpha_rayleigh: float = 2.0          # mass damping on FE nodes [1/s], spec §3.7
+    overshoot: float = 0.5               # line search tolerance on G(α)/G(0), see _line_search
+    alpha_rayleigh: float = ALPHA_RAYLEIGH
+
+    @classmethod
+    def from_mapping(cls, cfg: Mapping) -> "SolverOptions":
+        """From a schema-validated ``passive:`` section (every key of :data:`CONFIG_KEYS` present)."""
+        types = {f.name: f.type for f in dataclasses.fields(cls)}
+        conv = {"float": float, "int": int}
+        return cls(**{k: conv[types[k]](cfg[k]) for k in CONFIG_KEYS})
 
 
-@dataclass
-class SpineState:
-    """Per-run workspace: Pinocchio data, configuration, free-node positions, velocities, caches."""
+@dataclass(frozen=True, eq=False)
+class State:
+    """Immutable solver state: Pinocchio configuration q, free-node positions u (one (n_f,3) array
+    per block), rigid velocities V (absolute twists, 6n), free-node velocities udot, activations
+    (empty for the passive model), load factor λ and time t."""
 
-    model: SpineModel
-    data: pin.Data
     q: np.ndarray
-    u: list
+    u: tuple
     V: np.ndarray
-    udot: list
-    lam: float = 0.0
+    udot: tuple
+    activations: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    load_factor: float = 0.0
+    time: float = 0.0
+
+    def replace(self, **kw) -> "State":
+        return dataclasses.replace(self, **kw)
+
+
+@dataclass(eq=False)
+class Workspace:
+    """Per-run mutable caches: Pinocchio Data, the factors of the last tangent, the last converged
+    load step (secant predictor), counters, and an optional executor for FE evaluation."""
+
+    data: pin.Data
     factors: object = None
-    prev: tuple | None = None          # (load name, λ, q, u) of the previous converged load step (predictor)
+    prev: tuple | None = None            # (load name, λ, q, u) of the previous converged load step
+    fe_executor: object = None
     stats: dict = field(default_factory=lambda: {"factorisations": 0, "assemblies": 0, "solves": 0})
 
-    def copy_config(self):
-        return self.q.copy(), [x.copy() for x in self.u]
 
-    def set_config(self, q, u):
-        self.q = q
-        self.u = u
+def new_workspace(model: SpineModel, fe_executor=None) -> Workspace:
+    return Workspace(model.mb.model.createData(), fe_executor=fe_executor)
 
 
-def new_state(model: SpineModel) -> SpineState:
+def initial_state(model: SpineModel) -> State:
+    """The stress-free file geometry at rest."""
     mb = model.mb
-    return SpineState(model, mb.model.createData(), mb.neutral(), [b.X0[b.free].copy() for b in model.blocks],
-                      np.zeros(model.n_rigid), [np.zeros((b.n_free, 3)) for b in model.blocks])
+    return State(mb.neutral(), tuple(b.X0[b.free].copy() for b in model.blocks), np.zeros(model.n_rigid),
+                 tuple(np.zeros((b.n_free, 3)) for b in model.blocks))
 
 
-@dataclass
+@dataclass(frozen=True)
 class DynContext:
+    """Backward-Euler terms of one step from t_n."""
+
     h: float
     kin_n: Kinematics
-    u_n: list
+    u_n: tuple
     V_n: np.ndarray
-    udot_n: list
+    udot_n: tuple
     M: np.ndarray
     C: np.ndarray
     alpha: float
@@ -122,16 +161,20 @@ class BlockEval:
     Kfr: np.ndarray | None = None
     Krf: np.ndarray | None = None
     Krr: np.ndarray | None = None
-    solid: object = None
-    strands: dict = field(default_factory=dict)
-    contact: object = None
+    details: dict = field(default_factory=dict)     # element name -> element detail
+    dR: dict = field(default_factory=dict)          # input name -> (dR_f (3nf,m), dR_r (6k,m))
 
+    @property
+    def solid(self):
+        return self.details.get("solid")
 
-def _pad(K: sp.csr_matrix, n: int) -> sp.csr_matrix:
-    if K.shape[0] == n:
-        return K
-    indptr = np.concatenate([K.indptr, np.full(n - K.shape[0], K.indptr[-1])])
-    return sp.csr_matrix((K.data, K.indices, indptr), shape=(n, n))
+    @property
+    def contact(self):
+        return self.details.get("contact")
+
+    @property
+    def strands(self) -> dict:
+        return {k: v for k, v in self.details.items() if k not in ("solid", "contact", "gravity")}
 
 
 def _dofs(idx):
@@ -147,49 +190,40 @@ def block_positions(model: SpineModel, blk, kin: Kinematics, u: np.ndarray) -> n
     return X
 
 
-def evaluate_block(model: SpineModel, blk, kin: Kinematics, u: np.ndarray, scales: dict, tangent: bool = True,
-                   dyn: DynContext | None = None, index: int = 0) -> BlockEval:
-    mb = model.mb
+def evaluate_block(model: SpineModel, ctx: Context, blk, u: np.ndarray, tangent: bool = True,
+                   dyn: DynContext | None = None, index: int = 0, derivatives: tuple = ()) -> BlockEval:
+    kin = ctx.kin
     X = block_positions(model, blk, kin, u)
     npts = len(X)
     f = np.zeros((npts, 3))
-    Kp = sp.csr_matrix((3 * npts, 3 * npts)) if tangent else None
+    Kp = None
     energy = 0.0
-    sres = None
-    Ksolid = None
-    if blk.solid is not None:
-        sres = fe.evaluate(blk.solid, X[:blk.n_fe], tangent=tangent)
-        if not sres.ok:
-            raise InvertedElementError(blk.name, np.asarray(blk.solid.element_ids)[sres.inverted])
-        f[:blk.n_fe] -= sres.f_int.reshape(-1, 3)
-        energy += sres.energy
-        if tangent:
-            Ksolid = _pad(sres.K, 3 * npts)
-            Kp = Ksolid
-    strands = {}
-    for s in blk.strands:
-        r = evaluate_strands(s, X, tangent=tangent, scale=scales.get(s.name, 1.0))
-        strands[s.name] = r
-        f += r.f
+    results = [el.evaluate(ctx, X, tangent) for el in blk.elements]
+    details = {el.name: r.detail for el, r in zip(blk.elements, results)}
+    if dyn is not None and blk.stiffness_damping > 0 and details.get("solid") is not None:
+        results.append(_stiffness_damping(model, blk, ctx, X, details["solid"], dyn, index, tangent))
+    for r in results:
         energy += r.energy
-        if tangent:
-            Kp = Kp + r.K
-    if model.options.gravity and np.any(blk.mass > 0):
-        g = np.asarray(mb.model.gravity.linear, float)
-        f += blk.mass[:, None] * g
-        energy -= float(np.sum(blk.mass * (X @ g)))
+        if r.f is not None:
+            f += r.f
+        if tangent and r.K is not None:
+            Kp = r.K if Kp is None else Kp + r.K
+    if tangent and Kp is None:
+        Kp = sp.csr_matrix((3 * npts, 3 * npts))
     free, att = blk.free, blk.att_dyn
     nbr = blk.n_rigid
     R_f = f[free].ravel().copy()
-    # rigid mapping G (3na × nbr): dx_att = G δ
-    r_att = X[att] - kin.o[blk.body[att]]
+    # rigid mapping G (3na × nbr): dx_att = G δ, about the carriers' frame origins
+    carrier = model.mb.carrier[blk.body[att]]
+    r_att = X[att] - kin.p_WB[carrier]
     fa = f[att]
     R_r = np.zeros(nbr)
     for s in range(len(blk.bodies)):
         m = blk.att_slot == s
         R_r[6 * s:6 * s + 3] = fa[m].sum(0)
         R_r[6 * s + 3:6 * s + 6] = np.cross(r_att[m], fa[m]).sum(0)
-    ev = BlockEval(energy, X, f, R_f, R_r, solid=sres, strands=strands)
+    ev = BlockEval(energy, X, f, R_f, R_r, details=details)
+    fd, ad = _dofs(free), _dofs(att)
     if tangent:
         na = att.size
         rows = np.repeat(np.arange(3 * na), 4)
@@ -200,7 +234,6 @@ def evaluate_block(model: SpineModel, blk, kin: Kinematics, u: np.ndarray, scale
         data = np.concatenate([np.ones((na, 3, 1)), -Sr], axis=2)          # (na,3,4)
         cols = np.concatenate([cols_t[:, :, None], np.repeat(cols_r[:, None, :], 3, axis=1)], axis=2)
         G = sp.csr_matrix((data.ravel(), (rows, cols.ravel())), shape=(3 * na, nbr))
-        fd, ad = _dofs(free), _dofs(att)
         Kr = Kp[fd] if free.size else None
         Ka = Kp[ad]
         Kff = Kr[:, fd].tocsr() if free.size else sp.csr_matrix((0, 0))
@@ -211,29 +244,50 @@ def evaluate_block(model: SpineModel, blk, kin: Kinematics, u: np.ndarray, scale
             m = blk.att_slot == s
             Krr[6 * s + 3:6 * s + 6, 6 * s + 3:6 * s + 6] -= np.einsum("nij,njk->ik", skew(fa[m]), Sr[m])
         ev.Kff, ev.Kfr, ev.Krf, ev.Krr = Kff, Kfr, Krf, Krr
-    if blk.contact is not None:
-        cs = blk.contact
-        pos = np.searchsorted(free, cs.nodes)           # contact nodes are free nodes
-        ce = evaluate_contact(cs.grid, cs.k_node, X[cs.nodes], kin.R[cs.body], kin.o[cs.body])
-        ev.contact = ce
-        ev.energy += ce.energy
-        R_f3 = ev.R_f.reshape(-1, 3)
-        R_f3[pos] += ce.f
-        ev.f[cs.nodes] += ce.f
-        slot = blk.bodies.index(cs.body) if cs.body in blk.bodies else -1
-        if slot >= 0:
-            ev.R_r[6 * slot:6 * slot + 6] += ce.W
-        if tangent:
-            act = np.flatnonzero(np.isfinite(ce.d) & (ce.d < 0))
-            if act.size:
-                dd = _dofs(pos[act])
-                rr = np.repeat(dd.reshape(-1, 3), 3, axis=1).ravel()
-                cc = np.tile(dd.reshape(-1, 3), (1, 3)).ravel()
-                ev.Kff = (ev.Kff + sp.csr_matrix((ce.Kxx[act].ravel(), (rr, cc)), shape=ev.Kff.shape)).tocsr()
-                if slot >= 0:
-                    ev.Kfr[dd, 6 * slot:6 * slot + 6] += ce.Kxb[act].reshape(-1, 6)
-                    ev.Krf[6 * slot:6 * slot + 6, dd] += ce.Kbx[act].transpose(1, 0, 2).reshape(6, -1)
-                    ev.Krr[6 * slot:6 * slot + 6, 6 * slot:6 * slot + 6] += ce.Kbb
+    # direct body terms of the elements (contact: the reaction on the articular-process body)
+    for r in results:
+        if not r.bodies:
+            continue
+        for j, b in enumerate(r.bodies):
+            s = blk.bodies.index(b)
+            sl, el = slice(6 * s, 6 * s + 6), slice(6 * j, 6 * j + 6)
+            ev.R_r[sl] += r.W[el]
+            if tangent:
+                if r.Kxb is not None and free.size:
+                    ev.Kfr[:, sl] += r.Kxb[fd][:, el]
+                    ev.Krf[sl, :] += r.Kbx[el][:, fd]
+                if r.Kxb is not None and att.size:
+                    ev.Krr[:, sl] += G.T @ r.Kxb[ad][:, el]
+                    ev.Krr[sl, :] += r.Kbx[el][:, ad] @ G
+                if r.Kbb is not None:
+                    for j2, b2 in enumerate(r.bodies):
+                        s2 = blk.bodies.index(b2)
+                        ev.Krr[sl, 6 * s2:6 * s2 + 6] += r.Kbb[el, 6 * j2:6 * j2 + 6]
+    for name in derivatives:
+        dRf, dRr = None, None
+        for r in results:
+            if name not in r.d_inputs:
+                continue
+            df, dW = r.d_inputs[name]
+            if df is not None:
+                m = df.shape[-1]
+                a = df[free].reshape(-1, m)
+                b = np.zeros((nbr, m))
+                for s in range(len(blk.bodies)):
+                    msk = blk.att_slot == s
+                    b[6 * s:6 * s + 3] = df[att][msk].sum(0)
+                    b[6 * s + 3:6 * s + 6] = np.einsum("ijk,nj,nkm->im", _LEVI, r_att[msk], df[att][msk])
+                dRf = a if dRf is None else dRf + a
+                dRr = b if dRr is None else dRr + b
+            if dW is not None and r.bodies:
+                m = dW.shape[-1]
+                b = np.zeros((nbr, m))
+                for j, bb in enumerate(r.bodies):
+                    s = blk.bodies.index(bb)
+                    b[6 * s:6 * s + 6] += dW[6 * j:6 * j + 6]
+                dRr = b if dRr is None else dRr + b
+        if dRf is not None or dRr is not None:
+            ev.dR[name] = (dRf, dRr)
     if dyn is not None and blk.n_free:
         h = dyn.h
         m = blk.mass[free]
@@ -242,30 +296,66 @@ def evaluate_block(model: SpineModel, blk, kin: Kinematics, u: np.ndarray, scale
         a = (v - dyn.udot_n[index]) / h
         R_f3 = ev.R_f.reshape(-1, 3)
         R_f3 -= m[:, None] * a + c[:, None] * v
-        if blk.stiffness_damping > 0 and sres is not None:
-            # Rayleigh stiffness damping −β K v ≈ −β (f_int(x) − f_int(x with free nodes at t_n)) / h:
-            # the same residual with or without the tangent; its free-free tangent is β/h K_ff
-            Xn = X.copy()
-            Xn[free] = dyn.u_n[index]
-            rn = fe.evaluate(blk.solid, Xn[:blk.n_fe], tangent=False)
-            if rn.ok:
-                df = (sres.f_int - rn.f_int).reshape(-1, 3)
-                R_f3[...] -= blk.stiffness_damping / h * df[free]
-                if tangent:
-                    fd = _dofs(free)
-                    ev.Kff = ev.Kff + (blk.stiffness_damping / h) * Ksolid[fd][:, fd]
         if tangent:
             ev.Kff = (ev.Kff + sp.diags(np.repeat(m / h ** 2 + c / h, 3))).tocsr()
     return ev
+
+
+def _stiffness_damping(model: SpineModel, blk, ctx: Context, X: np.ndarray, sres, dyn: DynContext, index: int,
+                       tangent: bool):
+    """Rayleigh stiffness damping of a block's solid (the facets, β = 0.1 s), as a force element.
+
+    f_d = −β/h (f_int(x) − Q f_int(x_n)) on all FE nodes, with x_n the block's point positions at
+    t_n and Q = R_WC R_WC,nᵀ the rotation of the carrier C of its attached points over the step:
+    Q f_int(x_n) = f_int(x_n*) with x_n* the t_n configuration moved rigidly with the carrier, so
+    f_d ≈ −β K v measured relative to the carrier and a rigid motion of the block gives exactly 0
+    (objective). Tangent: β/h K_int on the points, and β/h [Q f_n]× on the carrier's rotation."""
+    mb = model.mb
+    carriers = np.unique(mb.carrier[blk.body[blk.body >= 0]])
+    carriers = carriers[carriers >= 0]
+    if carriers.size > 1:
+        raise ValueError(f"{blk.name}: stiffness damping needs one carrier body, got {carriers.tolist()}")
+    beta_h = blk.stiffness_damping / dyn.h
+    Xn = block_positions(model, blk, dyn.kin_n, dyn.u_n[index])
+    rn = fe.evaluate(blk.solid, Xn[:blk.n_fe], tangent=False, executor=ctx.fe_executor)
+    if not rn.ok:
+        raise InvertedElementError(blk.name, np.asarray(blk.solid.element_ids)[rn.inverted])
+    npts = len(X)
+    fn = np.zeros((npts, 3))
+    fn[:blk.n_fe] = rn.f_int.reshape(-1, 3)
+    body = int(carriers[0]) if carriers.size else -1
+    if body >= 0:
+        fn = fn @ (ctx.kin.R_WB[body] @ dyn.kin_n.R_WB[body].T).T
+    f = np.zeros((npts, 3))
+    f[:blk.n_fe] = -beta_h * sres.f_int.reshape(-1, 3)
+    f += beta_h * fn
+    out = ElementResult(f=f, detail=None)
+    if tangent:
+        out.K = beta_h * pad_square(sres.K, 3 * npts)
+    if body >= 0:
+        out.bodies = (body,)
+        out.W = np.zeros(6)
+        if tangent:
+            out.Kxb = np.zeros((3 * npts, 6))
+            out.Kxb[:, 3:] = (beta_h * skew(fn)).reshape(3 * npts, 3)
+            out.Kbx = np.zeros((6, 3 * npts))
+            out.Kbb = np.zeros((6, 6))
+    return out
+
+
+_LEVI = np.zeros((3, 3, 3))
+_LEVI[0, 1, 2] = _LEVI[1, 2, 0] = _LEVI[2, 0, 1] = 1.0
+_LEVI[0, 2, 1] = _LEVI[2, 1, 0] = _LEVI[1, 0, 2] = -1.0
 
 
 @dataclass
 class Assembly:
     kin: Kinematics
     blocks: list
-    R_r: np.ndarray            # (6nb,) rigid residual (all contributions)
-    K_ext: np.ndarray | None   # (6nb,6nb) rigid-only tangent (gravity, point loads, inertia)
+    R_r: np.ndarray            # (6n,) rigid residual (all contributions)
+    K_ext: np.ndarray | None   # (6n,6n) rigid-only tangent (body elements, inertia)
     energy: float
+    dR: dict = field(default_factory=dict)   # input name -> (dR_r (6n,m), [dR_f per block (3nf,m) | None])
 
     def norm(self) -> float:
         vals = [0.0]
@@ -278,36 +368,70 @@ class Assembly:
         return float(max(vals))
 
 
-def assemble(model: SpineModel, state: SpineState, load: LoadCase, lam: float, tangent: bool = True,
-             dyn: DynContext | None = None) -> Assembly:
+def _inputs(state: State, inputs: StepInputs | None) -> StepInputs:
+    return StepInputs(load_factor=state.load_factor, time=state.time) if inputs is None else inputs
+
+
+def assemble(model: SpineModel, ws: Workspace, state: State, load: LoadCase, inputs: StepInputs | None = None,
+             tangent: bool = True, dyn: DynContext | None = None, derivatives: tuple = ()) -> Assembly:
+    """Residual (and tangent) of all force elements at ``state`` (configuration q, u) for the load
+    case and inputs (default: the state's load factor); ``derivatives``: input names whose ∂R/∂input
+    is collected in ``Assembly.dR``."""
     mb = model.mb
-    kin = kinematics(mb, state.data, state.q)
-    scales = load_scales(load, lam)
-    evs = [evaluate_block(model, blk, kin, state.u[i], scales, tangent, dyn, i) for i, blk in enumerate(model.blocks)]
+    inputs = _inputs(state, inputs)
+    kin = kinematics(mb, ws.data, state.q)
+    ctx = Context(kin, mb, load, inputs, ws.fe_executor)
+    evs = [evaluate_block(model, ctx, blk, state.u[i], tangent, dyn, i, derivatives)
+           for i, blk in enumerate(model.blocks)]
     n = model.n_rigid
     R = np.zeros(n)
     energy = sum(e.energy for e in evs)
+    dR = {}
     for blk, ev in zip(model.blocks, evs):
-        for s, b in enumerate(blk.bodies):
-            i = mb.dof_of_body[b]
-            R[6 * i:6 * i + 6] += ev.R_r[6 * s:6 * s + 6]
+        idx = _rigid_index(model, blk)
+        R[idx] += ev.R_r
     K = np.zeros((n, n)) if tangent else None
-    if model.options.gravity:
-        R += gravity_wrenches(mb, kin)
-        energy += gravity_energy(mb, kin)
-        if tangent:
-            K += gravity_tangent(mb, kin)
-    W, Kw = external_wrenches(model, kin, load, lam)
-    R += W
-    if tangent:
-        K += Kw
+    for el in model.body_elements + applied_load_elements(mb, load):
+        r = el.evaluate(ctx, tangent)
+        R += r.W
+        energy += r.energy
+        if tangent and r.Kbb is not None:
+            K += r.Kbb
+        for name in derivatives:
+            if name in r.d_inputs and r.d_inputs[name][1] is not None:
+                dW = r.d_inputs[name][1]
+                dR.setdefault(name, [np.zeros((n, dW.shape[-1])), None])[0] += dW
+    for name in derivatives:
+        cols = [ev.dR[name] for ev in evs if name in ev.dR]
+        if not cols and name not in dR:
+            continue
+        m = (cols[0][0] if cols[0][0] is not None else cols[0][1]).shape[-1] if cols else dR[name][0].shape[-1]
+        entry = dR.setdefault(name, [np.zeros((n, m)), None])
+        per_block = []
+        for blk, ev in zip(model.blocks, evs):
+            dRf, dRr = ev.dR.get(name, (None, None))
+            if dRr is not None:
+                entry[0][_rigid_index(model, blk)] += dRr
+            per_block.append(np.zeros((3 * blk.n_free, m)) if dRf is None else dRf)
+        entry[1] = per_block
+    for name, entry in dR.items():
+        if entry[1] is None:
+            entry[1] = [np.zeros((3 * blk.n_free, entry[0].shape[-1])) for blk in model.blocks]
+        dR[name] = tuple(entry)
     if dyn is not None:
         Vv = absolute_difference(dyn.kin_n, kin, mb) / dyn.h
         R -= dyn.M @ (Vv - dyn.V_n) / dyn.h + dyn.C @ Vv
         if tangent:
             K += dyn.M / dyn.h ** 2 + dyn.C / dyn.h
-    state.stats["assemblies"] += 1
-    return Assembly(kin, evs, R, K, float(energy))
+    ws.stats["assemblies"] += 1
+    return Assembly(kin, evs, R, K, float(energy), dR)
+
+
+def _rigid_index(model: SpineModel, blk) -> np.ndarray:
+    mb = model.mb
+    if not blk.bodies:
+        return np.zeros(0, np.int64)
+    return np.concatenate([np.arange(6 * mb.dof_of_body[b], 6 * mb.dof_of_body[b] + 6) for b in blk.bodies])
 
 
 @dataclass
@@ -334,41 +458,40 @@ def _condense_block(ev: BlockEval):
     return lu, Z, ev.Krr - ev.Krf @ Z
 
 
-def factorise(model: SpineModel, asm: Assembly, state: SpineState) -> Factors:
+def factorise(model: SpineModel, ws: Workspace, asm: Assembly) -> Factors:
     """Per-block factors, Schur complements and the LU of the condensed rigid system.
 
     Serial on purpose: SuperLU releases the GIL, and factorising the five discs in two threads took
     0.41 s instead of 0.67 s, but scipy 1.17's ``splu`` called from worker threads never returns the
     factor memory (+120 MB per call, measured; 14 GB after six static solves). Parallelism comes
     from independent load cases in processes (sim.studies.rom ``workers``)."""
-    mb = model.mb
     n = model.n_rigid
     A = asm.K_ext.copy()
     lus, Zs, Krfs = [], [], []
     for blk, ev in zip(model.blocks, asm.blocks):
-        idx = np.concatenate([np.arange(6 * mb.dof_of_body[b], 6 * mb.dof_of_body[b] + 6) for b in blk.bodies]) \
-            if blk.bodies else np.zeros(0, np.int64)
+        idx = _rigid_index(model, blk)
         lu, Z, S = _condense_block(ev) if blk.n_free else (None, None, ev.Krr)
         lus.append(lu)
         Zs.append(Z)
         Krfs.append(ev.Krf)
         if idx.size:
             A[np.ix_(idx, idx)] += S
-    state.stats["factorisations"] += 1
+    ws.stats["factorisations"] += 1
     return Factors(lus, Zs, Krfs, sla.lu_factor(A) if n else None)
 
 
-def solve_condensed(model: SpineModel, asm: Assembly, fac: Factors, state: SpineState):
-    mb = model.mb
-    r = asm.R_r.copy()
+def solve_condensed(model: SpineModel, ws: Workspace, fac: Factors, R_r: np.ndarray, R_f: list):
+    """Solve K (δ_r, δu) = (R_r, R_f) by condensation; R_r (6n,) or (6n, m), R_f one (3n_f,) or
+    (3n_f, m) array per block. Returns (δ_r, [δu per block, shaped (n_f, 3) or (3n_f, m)])."""
+    r = np.array(R_r, float, copy=True)
+    matrix = r.ndim == 2
     ys = []
-    for k, (blk, ev) in enumerate(zip(model.blocks, asm.blocks)):
+    for k, blk in enumerate(model.blocks):
         if blk.n_free:
-            y = fac.lus[k].solve(ev.R_f)
+            y = fac.lus[k].solve(np.asarray(R_f[k], float))
             ys.append(y)
             if blk.bodies:
-                idx = np.concatenate([np.arange(6 * mb.dof_of_body[b], 6 * mb.dof_of_body[b] + 6) for b in blk.bodies])
-                r[idx] -= fac.Krf[k] @ y
+                r[_rigid_index(model, blk)] -= fac.Krf[k] @ y
         else:
             ys.append(None)
     dr = sla.lu_solve(fac.rigid_lu, r) if r.size else r
@@ -377,21 +500,34 @@ def solve_condensed(model: SpineModel, asm: Assembly, fac: Factors, state: Spine
         if blk.n_free:
             d = ys[k]
             if blk.bodies:
-                idx = np.concatenate([np.arange(6 * mb.dof_of_body[b], 6 * mb.dof_of_body[b] + 6) for b in blk.bodies])
-                d = d - fac.Z[k] @ dr[idx]
-            du.append(d.reshape(-1, 3))
+                d = d - fac.Z[k] @ dr[_rigid_index(model, blk)]
+            du.append(d if matrix else d.reshape(-1, 3))
         else:
-            du.append(np.zeros((0, 3)))
-    state.stats["solves"] += 1
+            du.append(np.zeros((0,) + ((r.shape[1],) if matrix else (3,))))
+    ws.stats["solves"] += 1
     return dr, du
 
 
-def apply(model: SpineModel, state: SpineState, kin: Kinematics, dr, du, alpha=1.0):
-    """Apply an increment. Rigid bodies: exactly on SE(3). Free nodes of a block: the block's *carrier*
-    motion (mean of the increments of the vertebrae the block is attached to, as a twist about the
-    block centroid) is applied as a finite rotation, the rest linearly. Same first-order increment,
-    but a rigid motion of the block is reproduced exactly, so large rotations do not create spurious
-    strains between the attached (rotated) and the free (translated) nodes."""
+def solve_rigid(fac: Factors, B: np.ndarray) -> np.ndarray:
+    """A⁻¹ B with A the condensed rigid system (Schur complement of all blocks + rigid-only terms):
+    the exact rigid part of the solution for right-hand sides with zero free-node rows; B (6n,) or
+    (6n, m). The free-node part is then −Z_k δ_r per block (:func:`free_response`)."""
+    return sla.lu_solve(fac.rigid_lu, np.asarray(B, float))
+
+
+def free_response(model: SpineModel, fac: Factors, dr: np.ndarray) -> list:
+    """Free-node solution −Z_k δ_r of a rigid-only right-hand side, per block."""
+    return [(-fac.Z[k] @ dr[_rigid_index(model, blk)]) if blk.n_free and blk.bodies else
+            np.zeros((3 * blk.n_free,) + dr.shape[1:]) for k, blk in enumerate(model.blocks)]
+
+
+def apply(model: SpineModel, state: State, kin: Kinematics, dr, du, alpha=1.0) -> State:
+    """Apply an increment; returns the new state. Rigid bodies: exactly on SE(3). Free nodes of a
+    block: the block's *carrier* motion (mean of the increments of the bodies the block is attached
+    to, as a twist about the block centroid) is applied as a finite rotation, the rest linearly.
+    Same first-order increment, but a rigid motion of the block is reproduced exactly, so large
+    rotations do not create spurious strains between the attached (rotated) and the free
+    (translated) nodes."""
     mb = model.mb
     q = apply_increment(mb, kin, dr, alpha) if dr.size else state.q.copy()
     u = []
@@ -406,14 +542,14 @@ def apply(model: SpineModel, state: SpineState, kin: Kinematics, dr, du, alpha=1
             i = mb.dof_of_body[b]
             if i >= 0:
                 db = alpha * dr[6 * i:6 * i + 6]
-                do += db[:3] + np.cross(db[3:], c - kin.o[b])
+                do += db[:3] + np.cross(db[3:], c - kin.p_WB[mb.carrier[b]])
                 dth += db[3:]
         do /= len(att_bodies)
         dth /= len(att_bodies)
         r = x - c
         lin = do + np.cross(dth, r)
         u.append(c + do + r @ pin.exp3(dth).T + (alpha * d - lin))
-    return q, u
+    return state.replace(q=q, u=tuple(u))
 
 
 @dataclass
@@ -442,7 +578,7 @@ def _limit(dr, du, opts) -> float:
     return min(s, opts.max_translation_m / max(um, 1e-300))
 
 
-def _line_search(model, state: SpineState, asm: Assembly, dr, du, load, lam, opts: SolverOptions, dyn):
+def _line_search(model, ws: Workspace, state: State, asm: Assembly, dr, du, load, inputs, opts: SolverOptions, dyn):
     """Step length along a Newton direction by a safeguarded root search of the virtual work
     G(α) = δᵀR(x + αδ), which for the conservative part is −dE/dα (E the total potential).
 
@@ -452,9 +588,8 @@ def _line_search(model, state: SpineState, asm: Assembly, dr, du, load, lam, opt
     bracketed in [0, α] and located by the Illinois variant of regula falsi until
     |G| ≤ overshoot·G(0); trial states with inverted elements or non-finite forces shrink the bracket
     from above. If the budget runs out, the largest α known not to overshoot is taken (else the
-    smallest tried). Returns (assembly at the accepted state, α, message); the state is left at the
-    accepted configuration, or restored if nothing was accepted."""
-    old = state.copy_config()
+    smallest tried). Returns (assembly at the accepted state, α, message, accepted state); the
+    accepted state is ``state`` itself if nothing was accepted (assembly None)."""
     G0 = _work(asm, dr, du)
     a = _limit(dr, du, opts)
     lo, Glo, cfg_lo = 0.0, G0, None
@@ -463,10 +598,9 @@ def _line_search(model, state: SpineState, asm: Assembly, dr, du, load, lam, opt
     msg = ""
     tried = None
     for k in range(max(opts.line_search, 1)):
-        q, u = apply(model, state, asm.kin, dr, du, a)
-        state.set_config(q, u)
+        trial_state = apply(model, state, asm.kin, dr, du, a)
         try:
-            trial = assemble(model, state, load, lam, tangent=False, dyn=dyn)
+            trial = assemble(model, ws, trial_state, load, inputs, tangent=False, dyn=dyn)
             G = _work(trial, dr, du)
             bad = not (np.isfinite(G) and np.isfinite(trial.norm()))
         except InvertedElementError as exc:
@@ -477,11 +611,11 @@ def _line_search(model, state: SpineState, asm: Assembly, dr, du, load, lam, opt
             hi, Ghi, side = a, None, 0
         else:
             if tried is None or a < tried[0]:
-                tried = (a, trial, state.copy_config())
+                tried = (a, trial, trial_state)
             if G0 <= 0 or (k == 0 and G >= -opts.overshoot * G0) or abs(G) <= opts.overshoot * G0:
-                return trial, a, ""
+                return trial, a, "", trial_state
             if G > 0:                                   # short of the root
-                lo, Glo, cfg_lo = a, G, (trial, state.copy_config())
+                lo, Glo, cfg_lo = a, G, (trial, trial_state)
                 if side == +1 and Ghi is not None:
                     Ghi *= 0.5
                 side = +1
@@ -490,61 +624,59 @@ def _line_search(model, state: SpineState, asm: Assembly, dr, du, load, lam, opt
                 if side == -1:
                     Glo *= 0.5
                 side = -1
-        state.set_config(*old)
         if Ghi is None:
             a = 0.5 * (lo + hi)
         else:
             a = lo + (hi - lo) * Glo / (Glo - Ghi)
             a = float(np.clip(a, lo + 0.05 * (hi - lo), hi - 0.05 * (hi - lo)))
     if cfg_lo is not None:
-        trial, cfg = cfg_lo
-        state.set_config(*cfg)
-        return trial, lo, ""
+        return cfg_lo[0], lo, "", cfg_lo[1]
     if tried is not None:
-        state.set_config(*tried[2])
-        return tried[1], tried[0], ""
-    state.set_config(*old)
-    return None, 0.0, msg
+        return tried[1], tried[0], "", tried[2]
+    return None, 0.0, msg, state
 
 
-def newton(model, state: SpineState, load: LoadCase, lam: float, opts: SolverOptions, dyn=None,
-           reuse: bool = False) -> NewtonInfo:
+def newton(model, ws: Workspace, state: State, load: LoadCase, inputs: StepInputs, opts: SolverOptions,
+           dyn=None, reuse: bool = False) -> tuple[State, NewtonInfo]:
     """(Modified) Newton iterations with a step limiter and a root-bracketing line search on the
-    virtual work G(α) = δᵀR(x + αδ) (see :func:`_line_search`)."""
+    virtual work G(α) = δᵀR(x + αδ) (see :func:`_line_search`). Returns the last iterate (converged
+    or not) with the load factor and time of ``inputs``, and the iteration record."""
     hist, nref = [], 0
-    fac = state.factors if reuse else None
+    state = state.replace(load_factor=float(inputs.load_factor), time=float(inputs.time))
+    fac = ws.factors if reuse else None
     try:
-        asm = assemble(model, state, load, lam, tangent=fac is None, dyn=dyn)
+        asm = assemble(model, ws, state, load, inputs, tangent=fac is None, dyn=dyn)
     except InvertedElementError as exc:
-        return NewtonInfo(False, 0, hist, 0, str(exc))
+        return state, NewtonInfo(False, 0, hist, 0, str(exc))
     norm = asm.norm()
     hist.append(norm)
     ratio = 0.0 if fac is not None else 1.0
     for it in range(1, opts.max_iterations + 1):
         if norm < opts.tol_force_N:
             if fac is not None:
-                state.factors = fac
-            return NewtonInfo(True, it - 1, hist, nref)
+                ws.factors = fac
+            return state, NewtonInfo(True, it - 1, hist, nref)
         if fac is None or ratio > opts.refactor_ratio:
             if asm.K_ext is None:                      # residual-only assembly: add the tangent
-                asm = assemble(model, state, load, lam, tangent=True, dyn=dyn)
-            fac = factorise(model, asm, state)
+                asm = assemble(model, ws, state, load, inputs, tangent=True, dyn=dyn)
+            fac = factorise(model, ws, asm)
             nref += 1
-        dr, du = solve_condensed(model, asm, fac, state)
-        accepted, alpha, msg = _line_search(model, state, asm, dr, du, load, lam, opts, dyn)
+        dr, du = solve_condensed(model, ws, fac, asm.R_r, [ev.R_f for ev in asm.blocks])
+        accepted, alpha, msg, new_state = _line_search(model, ws, state, asm, dr, du, load, inputs, opts, dyn)
         if accepted is None:
-            state.factors = None
-            return NewtonInfo(False, it, hist, nref, msg or "line search failed")
-        asm = accepted
+            ws.factors = None
+            return state, NewtonInfo(False, it, hist, nref, msg or "line search failed")
+        asm, state = accepted, new_state
         new = asm.norm()
         if not np.isfinite(new):
-            return NewtonInfo(False, it, hist, nref, "non-finite residual")
+            return state, NewtonInfo(False, it, hist, nref, "non-finite residual")
         ratio = new / max(norm, 1e-300)
-        log.debug("λ=%.4f it %d: |R| %.3e -> %.3e (α=%.3f, refactorisations %d)", lam, it, norm, new, alpha, nref)
+        log.debug("λ=%.4f it %d: |R| %.3e -> %.3e (α=%.3f, refactorisations %d)", inputs.load_factor, it, norm,
+                  new, alpha, nref)
         norm = new
         hist.append(norm)
-    state.factors = fac
-    return NewtonInfo(norm < opts.tol_force_N, opts.max_iterations, hist, nref, "max iterations")
+    ws.factors = fac
+    return state, NewtonInfo(norm < opts.tol_force_N, opts.max_iterations, hist, nref, "max iterations")
 
 
 @dataclass
@@ -558,12 +690,14 @@ class StaticResult:
     message: str = ""
 
 
-def solve_static(model: SpineModel, state: SpineState, load: LoadCase, opts: SolverOptions = SolverOptions(),
-                 lam_start: float | None = None, lam_end: float = 1.0, raise_on_failure: bool = True,
-                 progress=None) -> StaticResult:
-    """Load stepping λ: lam_start → lam_end with automatic cut-back; updates ``state`` in place."""
+def solve_static(model: SpineModel, ws: Workspace, state: State, load: LoadCase,
+                 opts: SolverOptions = SolverOptions(), lam_start: float | None = None, lam_end: float = 1.0,
+                 raise_on_failure: bool = True, progress=None) -> tuple[State, StaticResult]:
+    """Load stepping λ: lam_start → lam_end with automatic cut-back; returns the last converged
+    state (at λ = lam_end when converged) and the record."""
     t0 = time.perf_counter()
-    lam = state.lam if lam_start is None else lam_start
+    lam = state.load_factor if lam_start is None else lam_start
+    state = state.replace(load_factor=float(lam))
     dl = (lam_end - lam) / max(opts.load_steps, 1) if lam_end != lam else 1.0
     iters, steps, hist = 0, 0, []
     last_msg = ""
@@ -574,23 +708,23 @@ def solve_static(model: SpineModel, state: SpineState, load: LoadCase, opts: Sol
         else:
             target = min(lam + dl, lam_end) if dl > 0 else max(lam + dl, lam_end)
         first = False
-        saved = state.copy_config()
-        predicted = _predict(model, state, load, target) if opts.predictor else False
+        saved = state
+        start = _predict(model, ws, state, load, target) if opts.predictor else None
+        inputs = StepInputs(load_factor=target, time=state.time)
         # the factors left by the previous converged step belong to (nearly) this configuration: the
         # first iteration of the next step reuses them (modified Newton refactorises if it is slow)
-        info = newton(model, state, load, target, opts, reuse=state.factors is not None)
-        if not info.converged and predicted:
-            state.set_config(*saved)
-            state.factors = None
-            info2 = newton(model, state, load, target, opts, reuse=False)
+        new, info = newton(model, ws, start or state, load, inputs, opts, reuse=ws.factors is not None)
+        if not info.converged and start is not None:
+            ws.factors = None
+            new, info2 = newton(model, ws, saved, load, inputs, opts, reuse=False)
             info2.iterations += info.iterations
             info = info2
         iters += info.iterations
         hist.append({"lam": target, "history": info.history, "converged": info.converged})
         if info.converged:
-            state.prev = (load.name, lam, saved[0], saved[1])
+            ws.prev = (load.name, lam, saved.q, saved.u)
             lam = target
-            state.lam = lam
+            state = new.replace(load_factor=float(lam))
             steps += 1
             log.info("load step λ=%.4f converged in %d iterations (|R| %s)", lam, info.iterations,
                      ", ".join(f"{x:.1e}" for x in info.history))
@@ -601,8 +735,8 @@ def solve_static(model: SpineModel, state: SpineState, load: LoadCase, opts: Sol
             if info.iterations <= 4:
                 dl *= 1.5
         else:
-            state.set_config(*saved)
-            state.factors = None                       # they belong to the abandoned iterate
+            state = saved
+            ws.factors = None                          # they belong to the abandoned iterate
             last_msg = info.message
             dl *= 0.5
             log.info("load step to λ=%.4f failed (%s); cutting back to Δλ=%.4g", target, info.message, dl)
@@ -610,45 +744,30 @@ def solve_static(model: SpineModel, state: SpineState, load: LoadCase, opts: Sol
                 msg = f"static solve failed at λ={lam:.4f}: {last_msg}; residual history {info.history[-5:]}"
                 if raise_on_failure:
                     raise ConvergenceError(msg)
-                return StaticResult(False, lam, steps, iters, hist, time.perf_counter() - t0, msg)
-    return StaticResult(True, lam, steps, iters, hist, time.perf_counter() - t0)
+                return state, StaticResult(False, lam, steps, iters, hist, time.perf_counter() - t0, msg)
+    return state, StaticResult(True, lam, steps, iters, hist, time.perf_counter() - t0)
 
 
-def _predict(model: SpineModel, state: SpineState, load: LoadCase, target: float) -> bool:
+def _predict(model: SpineModel, ws: Workspace, state: State, load: LoadCase, target: float) -> State | None:
     """Secant predictor: extrapolate the last converged increment (same load case) to λ = target."""
-    if state.prev is None or state.prev[0] != load.name:
-        return False
-    _, lam0, q0, u0 = state.prev
-    lam1 = state.lam
+    if ws.prev is None or ws.prev[0] != load.name:
+        return None
+    _, lam0, q0, u0 = ws.prev
+    lam1 = state.load_factor
     if abs(lam1 - lam0) < 1e-12 or (target - lam1) * (lam1 - lam0) <= 0:
-        return False
+        return None
     ratio = (target - lam1) / (lam1 - lam0)
     mb = model.mb
-    kin1 = kinematics(mb, state.data, state.q)
-    kin0 = kinematics(mb, state.data, q0, jacobian=False)
+    kin1 = kinematics(mb, ws.data, state.q)
+    kin0 = kinematics(mb, ws.data, q0, jacobian=False)
     d = absolute_difference(kin0, kin1, mb)
-    q = apply_increment(mb, kin1, d, ratio)
-    u = [a + ratio * (a - b) for a, b in zip(state.u, u0)]
-    saved = state.copy_config()
-    state.set_config(q, u)
+    pred = state.replace(q=apply_increment(mb, kin1, d, ratio),
+                         u=tuple(a + ratio * (a - b) for a, b in zip(state.u, u0)))
     try:
-        assemble(model, state, load, target, tangent=False)
+        assemble(model, ws, pred, load, StepInputs(load_factor=target), tangent=False)
     except InvertedElementError:
-        state.set_config(*saved)
-        return False
-    return True
-
-
-def rigid_damping(model: SpineModel) -> np.ndarray:
-    """Diagonal rigid-body damping in absolute coordinates (spec §4.4): d_t on δo, d_r on δθ."""
-    mb = model.mb
-    C = np.zeros((model.n_rigid, model.n_rigid))
-    for name in mb.dynamic:
-        i = model.body_slot(name)
-        dt, dr = RB_DAMPING[name]
-        C[6 * i:6 * i + 3, 6 * i:6 * i + 3] = dt * np.eye(3)
-        C[6 * i + 3:6 * i + 6, 6 * i + 3:6 * i + 6] = dr * np.eye(3)
-    return C
+        return None
+    return pred
 
 
 @dataclass
@@ -658,54 +777,118 @@ class StepInfo:
     history: list
     refactorisations: int
     seconds: float
+    substeps: int = 1
 
 
-def implicit_step(model: SpineModel, state: SpineState, load: LoadCase, lam: float, h: float,
-                  opts: SolverOptions = SolverOptions(), max_iterations: int = 4) -> StepInfo:
-    """One backward-Euler step of the coupled system (lumped FE masses with Rayleigh α, rigid masses from
-    Pinocchio crba, rigid damping §4.4), solved by (modified) Newton reusing the previous factors."""
-    t0 = time.perf_counter()
+def _dyn_context(model: SpineModel, ws: Workspace, state: State, h: float, opts: SolverOptions) -> DynContext:
     mb = model.mb
-    kin_n = kinematics(mb, state.data, state.q)
-    dyn = DynContext(h, kin_n, [x.copy() for x in state.u], state.V.copy(), [x.copy() for x in state.udot],
-                     absolute_mass_matrix(mb, state.data, kin_n), rigid_damping(model), opts.alpha_rayleigh)
-    o = SolverOptions(**{**opts.__dict__, "max_iterations": max_iterations})
-    info = newton(model, state, load, lam, o, dyn=dyn, reuse=state.factors is not None)
-    kin = kinematics(mb, state.data, state.q, jacobian=False)
-    state.V = absolute_difference(kin_n, kin, mb) / h
-    state.udot = [(u - un) / h for u, un in zip(state.u, dyn.u_n)]
-    state.lam = lam
-    return StepInfo(info.converged, info.iterations, info.history, info.refactorisations, time.perf_counter() - t0)
+    kin_n = kinematics(mb, ws.data, state.q)
+    return DynContext(h, kin_n, state.u, state.V, state.udot, absolute_mass_matrix(mb, ws.data, kin_n),
+                      rigid_damping(mb), opts.alpha_rayleigh)
+
+
+def _advance(model: SpineModel, ws: Workspace, state: State, new: State, dyn: DynContext) -> State:
+    kin = kinematics(model.mb, ws.data, new.q, jacobian=False)
+    return new.replace(V=absolute_difference(dyn.kin_n, kin, model.mb) / dyn.h,
+                       udot=tuple((u - un) / dyn.h for u, un in zip(new.u, dyn.u_n)))
+
+
+def implicit_step(model: SpineModel, ws: Workspace, state: State, load: LoadCase, inputs: StepInputs,
+                  opts: SolverOptions = SolverOptions(), max_iterations: int = 4,
+                  max_cutbacks: int = 3) -> tuple[State, StepInfo]:
+    """One backward-Euler step of length ``inputs.h`` to the load factor ``inputs.load_factor``
+    (lumped FE masses with Rayleigh α, rigid masses from Pinocchio crba, body-table damping), solved
+    by (modified) Newton reusing the previous factors. Returns a NEW state at t + h. If Newton does
+    not converge within ``max_iterations``, the step is cut back (two half steps, λ interpolated
+    linearly, recursively up to ``max_cutbacks`` times); if that fails too, :class:`StepFailed` is
+    raised and nothing is advanced (``state`` is immutable; the workspace factors are dropped)."""
+    t0 = time.perf_counter()
+    h = float(inputs.h)
+    if not h > 0:
+        raise ValueError(f"implicit_step needs a time step h > 0, got {h}")
+    new, info = _step(model, ws, state, load, inputs, opts, max_iterations, max_cutbacks)
+    info.seconds = time.perf_counter() - t0
+    return new, info
+
+
+def _step(model, ws, state, load, inputs, opts, max_iterations, cutbacks):
+    h = float(inputs.h)
+    dyn = _dyn_context(model, ws, state, h, opts)
+    o = dataclasses.replace(opts, max_iterations=max_iterations)
+    end = StepInputs(load_factor=inputs.load_factor, time=state.time + h, h=h, excitations=inputs.excitations)
+    new, info = newton(model, ws, state, load, end, o, dyn=dyn, reuse=ws.factors is not None)
+    if info.converged:
+        return _advance(model, ws, state, new, dyn), StepInfo(True, info.iterations, info.history,
+                                                                info.refactorisations, 0.0)
+    ws.factors = None
+    if cutbacks <= 0:
+        raise StepFailed(f"implicit step t={state.time:.6g} s, h={h:.3g} s did not converge: {info.message}; "
+                         f"residual history {info.history[-5:]}", info.history)
+    log.info("implicit step t=%.6g s, h=%.3g s did not converge (%s); two half steps", state.time, h, info.message)
+    mid = 0.5 * (state.load_factor + inputs.load_factor)
+    half = dataclasses.replace(inputs, h=0.5 * h, load_factor=mid)
+    s1, i1 = _step(model, ws, state, load, half, opts, max_iterations, cutbacks - 1)
+    s2, i2 = _step(model, ws, s1, load, dataclasses.replace(half, load_factor=inputs.load_factor), opts,
+                   max_iterations, cutbacks - 1)
+    return s2, StepInfo(True, info.iterations + i1.iterations + i2.iterations, info.history + i1.history + i2.history,
+                        info.refactorisations + i1.refactorisations + i2.refactorisations, 0.0,
+                        i1.substeps + i2.substeps)
+
+
+@dataclass
+class ExcitationResponse:
+    state: State              # the state after the implicit step with the given excitations
+    v0: np.ndarray            # (6n,) rigid velocities V_{n+1} [m/s, rad/s]
+    H: np.ndarray             # (6n, m) ∂V_{n+1}/∂e
+    info: StepInfo
+
+
+def excitation_response(model: SpineModel, ws: Workspace, state: State, load: LoadCase, inputs: StepInputs,
+                        opts: SolverOptions = SolverOptions(), max_iterations: int = 8) -> ExcitationResponse:
+    """Velocities after the next implicit step and their sensitivity to the excitations.
+
+    Solves the step at ``inputs.excitations`` (no cut-back: the linearisation must belong to one
+    step of length h), then linearises its residual at the converged point: K dx = ∂R/∂e de, solved
+    with the matrix right-hand side ∂R/∂e through the condensed system (rigid and free rows), and
+    dV = D dx_r / h with D the derivative of the absolute pose difference (exact SE(3) log)."""
+    t0 = time.perf_counter()
+    h = float(inputs.h)
+    new, info = _step(model, ws, state, load, inputs, opts, max_iterations, 0)
+    dyn = _dyn_context(model, ws, state, h, opts)
+    end = StepInputs(load_factor=inputs.load_factor, time=state.time + h, h=h, excitations=inputs.excitations)
+    asm = assemble(model, ws, new, load, end, tangent=True, dyn=dyn, derivatives=("excitations",))
+    fac = factorise(model, ws, asm)
+    ws.factors = fac
+    m = inputs.n_excitations
+    if "excitations" in asm.dR:
+        dRr, dRf = asm.dR["excitations"]
+        dxr, _ = solve_condensed(model, ws, fac, dRr, dRf)
+    else:
+        dxr = np.zeros((model.n_rigid, m))
+    kin1 = kinematics(model.mb, ws.data, new.q, jacobian=False)
+    D = difference_jacobian(dyn.kin_n, kin1, model.mb)
+    info.seconds = time.perf_counter() - t0
+    return ExcitationResponse(new, new.V.copy(), D @ dxr / h, info)
 
 
 def tangent_product(model: SpineModel, asm: Assembly, dr: np.ndarray, du: list):
     """K·(δ_r, δu) from an assembled tangent (for verification): returns (rigid part, [free parts])."""
-    mb = model.mb
     out_r = asm.K_ext @ dr
     out_f = []
     for blk, ev, d in zip(model.blocks, asm.blocks, du):
-        idx = np.concatenate([np.arange(6 * mb.dof_of_body[b], 6 * mb.dof_of_body[b] + 6) for b in blk.bodies]) \
-            if blk.bodies else np.zeros(0, np.int64)
+        idx = _rigid_index(model, blk)
         dri = dr[idx]
         if blk.n_free:
-            out_f.append(ev.Kff @ d.ravel() + ev.Kfr @ dri)
-            out_r[idx] += ev.Krf @ d.ravel()
+            out_f.append(ev.Kff @ np.ravel(d) + ev.Kfr @ dri)
+            out_r[idx] += ev.Krf @ np.ravel(d)
         else:
             out_f.append(np.zeros(0))
         out_r[idx] += ev.Krr @ dri
     return out_r, out_f
 
 
-def clone_state(state: SpineState) -> SpineState:
-    """Independent copy of a workspace (configuration and velocities; caches are not shared)."""
-    mb = state.model.mb
-    return SpineState(state.model, mb.model.createData(), state.q.copy(), [x.copy() for x in state.u],
-                      state.V.copy(), [x.copy() for x in state.udot], state.lam)
-
-
-def reference_state(model: SpineModel, opts: SolverOptions = SolverOptions()) -> tuple[SpineState, StaticResult]:
+def reference_state(model: SpineModel, ws: Workspace, opts: SolverOptions = SolverOptions()
+                    ) -> tuple[State, StaticResult]:
     """The reference (settled) state: equilibrium under gravity and ligament pre-tension, zero external load,
     starting from the stress-free file geometry."""
-    st = new_state(model)
-    res = solve_static(model, st, LoadCase(), opts, lam_start=0.0, lam_end=0.0)
-    return st, res
+    return solve_static(model, ws, initial_state(model), LoadCase(), opts, lam_start=0.0, lam_end=0.0)

@@ -7,7 +7,7 @@
 * ``segment_moment_checks`` — L4/5 segment under ±M flexion/extension (facet force zero in flexion,
   positive in extension) and left/right lateral bending and axial rotation (mirror-y symmetry).
 * ``follower_idp`` — IDP per disc of the full model under a follower load.
-* ``verification_table`` — the acceptance criteria of issue 3 as a table (check, value, unit,
+* ``verification_table`` — the acceptance criteria of the passive model as a table (check, value, unit,
   criterion, status: pass / FAIL / reported), written to results/passive/verification.csv.
 """
 from __future__ import annotations
@@ -15,35 +15,49 @@ from __future__ import annotations
 import logging
 import time
 
-import numpy as np
+import dataclasses
 
-from sim.forces.loads import LoadCase, PointForce, moment_in_load_frame
+import numpy as np
+import pandas as pd
+
 from sim.bodies.multibody import kinematics
+from sim.forces.elements import StepInputs
+from sim.forces.loads import LoadCase, PointForce, moment_in_load_frame
 from sim.model.outputs import disc_height, summarise
-from sim.solver.newton import SolverOptions, assemble, clone_state, reference_state, solve_static
 from sim.model.spine import SpineOptions, build_spine_model
+from sim.solver.newton import SolverOptions, assemble, new_workspace, reference_state, solve_static
 
 log = logging.getLogger(__name__)
+#: source of the checks that follow from the model's mechanics (no literature value)
+VERIFY = "this model's verification"
+#: the geometry of the model is symmetrised about y = 0 (README of the Remus et al. 2021 model repository)
+SYMMETRY = "this model's verification (geometry symmetrised about y = 0, Remus et al. 2021 model README)"
 
 
 def segment_model(data, options: SpineOptions, level: str = "L45", free: tuple = ("L4",)):
-    o = SpineOptions(**{**options.__dict__, "levels": (level,), "dynamic": free, "follower": False})
+    o = dataclasses.replace(options, levels=(level,), dynamic=free, follower=False)
     return build_spine_model(data, o)
 
 
+def _reference(model, opts):
+    ws = new_workspace(model)
+    ref, r = reference_state(model, ws, opts)
+    return ws, ref, r
+
+
 def _solve(model, ref, load, opts):
-    st = clone_state(ref)
+    ws = new_workspace(model)
     t0 = time.perf_counter()
-    r = solve_static(model, st, load, opts, lam_start=0.0, lam_end=1.0, raise_on_failure=False)
-    asm = assemble(model, st, load, st.lam)
+    st, r = solve_static(model, ws, ref, load, opts, lam_start=0.0, lam_end=1.0, raise_on_failure=False)
+    asm = assemble(model, ws, st, load, StepInputs(st.load_factor))
     return st, r, asm, time.perf_counter() - t0
 
 
 def compression_check(data, options: SpineOptions, opts: SolverOptions, force_N: float = 1000.0) -> dict:
     model = segment_model(data, options)
-    ref, rref = reference_state(model, opts)
-    kin_ref = kinematics(model.mb, ref.data, ref.q, jacobian=False)
-    asm0 = assemble(model, ref, LoadCase(), 0.0)
+    ws, ref, rref = _reference(model, opts)
+    kin_ref = kinematics(model.mb, ws.data, ref.q, jacobian=False)
+    asm0 = assemble(model, ws, ref, LoadCase(), StepInputs(0.0))
     idp0 = summarise(model, asm0, kin_ref)["idp_Pa"]["L45"]
     n, c, A = model.disc_normal["L45"], model.disc_centre["L45"], model.disc_area["L45"]
     load = LoadCase("compression", point_forces=(PointForce("L4", tuple(c), tuple(-force_N * n)),))
@@ -51,7 +65,8 @@ def compression_check(data, options: SpineOptions, opts: SolverOptions, force_N:
     s = summarise(model, asm, kin_ref)
     idp = s["idp_Pa"]["L45"]
     kin = asm.kin
-    disp = kin.o[3] - kin_ref.o[3]
+    i4 = model.mb.body_index("L4")
+    disp = kin.p_WB[i4] - kin_ref.p_WB[i4]
     # a second, volume-based area for comparison only (the check uses the end-plate area A):
     # disc volume / disc height = the mean transverse section (the disc bulges beyond its end plates)
     blk = model.block("disc L45")
@@ -71,8 +86,8 @@ def compression_check(data, options: SpineOptions, opts: SolverOptions, force_N:
 
 def segment_moment_checks(data, options: SpineOptions, opts: SolverOptions, moment_Nm: float = 7.5) -> dict:
     model = segment_model(data, options)
-    ref, _ = reference_state(model, opts)
-    kin_ref = kinematics(model.mb, ref.data, ref.q, jacobian=False)
+    ws, ref, _ = _reference(model, opts)
+    kin_ref = kinematics(model.mb, ws.data, ref.q, jacobian=False)
     out = {}
     for d in ("flexion", "extension", "left_lateral_bending", "right_lateral_bending", "left_axial_rotation",
               "right_axial_rotation"):
@@ -99,7 +114,7 @@ def segment_moment_checks(data, options: SpineOptions, opts: SolverOptions, mome
 
 
 def follower_idp(model, ref_state, opts: SolverOptions, follower_N: float = 500.0) -> dict:
-    kin_ref = kinematics(model.mb, ref_state.data, ref_state.q, jacobian=False)
+    kin_ref = kinematics(model.mb, new_workspace(model).data, ref_state.q, jacobian=False)
     load = LoadCase("FL", follower_N=follower_N)
     st, r, asm, sec = _solve(model, ref_state, load, opts)
     s = summarise(model, asm, kin_ref)
@@ -112,8 +127,6 @@ def follower_idp(model, ref_state, opts: SolverOptions, follower_N: float = 500.
 def verification_table(res: dict):
     """One row per physics check of the passive model, with its criterion and status (no tuning:
     a failing check is reported as FAIL, see docs/passive.md)."""
-    import pandas as pd
-
     rows = []
 
     def add(check, value, unit, criterion, ok, source):
@@ -138,16 +151,16 @@ def verification_table(res: dict):
         ex = sum(cases["extension"]["facet_force_N"].values())
         m = s["moment_Nm"]
         add(f"facet force, L4/5 flexion {m:g} N m", fl, "N", "= 0", cases["flexion"]["converged"] and fl == 0.0,
-            "issue 3")
+            VERIFY)
         add(f"facet force, L4/5 extension {m:g} N m", ex, "N", "> 0", cases["extension"]["converged"] and ex > 0.0,
-            "issue 3")
+            VERIFY)
         for k, v in s["symmetry"].items():
             e = v["relative_error_main_axis"]
             add(f"mirror symmetry, L4/5 {k.replace('_', ' ')} (relative error, main axis)", e, "-", "< 0.01",
-                e < 0.01, "issue 3")
+                e < 0.01, SYMMETRY)
         for d, v in cases.items():
             if not v["converged"]:
-                add(f"L4/5 {d.replace('_', ' ')} {m:g} N m converged", 0, "-", "converged", False, "issue 3")
+                add(f"L4/5 {d.replace('_', ' ')} {m:g} N m converged", 0, "-", "converged", False, VERIFY)
     f = res.get("follower_500N")
     if f:
         add(f"IDP L4/5, full model, {f['follower_N']:g} N follower load", f["idp_MPa"].get("L45", float("nan")),

@@ -5,6 +5,8 @@ differences, objectivity, inverted-element handling, absence of volumetric locki
 """
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 import pytest
 import scipy.sparse.linalg as spla
@@ -477,14 +479,16 @@ def test_write_vtu_roundtrip(tmp_path, cell):
 def test_blocking_and_threads_do_not_change_results(threads, block):
     m = _model((NP, AN, FACET), shape=(3, 2, 2), distort=0.1)
     x = _random_state(m)
-    ref = evaluate(m, x, block=10_000, threads=1)
-    r = evaluate(m, x, threads=threads, block=block)
+    ref = evaluate(m, x, block=10_000)
+    with ThreadPoolExecutor(max_workers=threads) as ex:
+        executor = ex if threads > 1 else None
+        r = evaluate(m, x, executor=executor, block=block)
+        rf = evaluate(m, x, tangent=False, executor=executor, block=block)
     assert r.energy == pytest.approx(ref.energy, rel=1e-13)
     assert np.abs(r.f_int - ref.f_int).max() <= 1e-12 * np.abs(ref.f_int).max()
     assert abs(r.K - ref.K).max() <= 1e-12 * abs(ref.K).max()
     assert np.array_equal(r.J_bar, ref.J_bar) and np.array_equal(r.pressure, ref.pressure)
     assert np.array_equal(r.sigma_m_gp, ref.sigma_m_gp)
-    rf = evaluate(m, x, tangent=False, threads=threads, block=block)
     assert np.abs(rf.f_int - ref.f_int).max() <= 1e-12 * np.abs(ref.f_int).max()
 
 

@@ -5,7 +5,8 @@ import numpy as np
 import pandas as pd
 
 from sim.studies.checks import verification_table
-from sim.studies.rom import COLUMNS, plot_rom
+from analysis.figures.passive import plot_rom
+from sim.studies.rom import COLUMNS
 
 
 def _record(ratio=1.13, fl=0.0, ex=62.6, sym=3e-5, converged=True):

@@ -7,7 +7,11 @@ import pytest
 
 from sim.bodies import multibody as mbm
 from sim.forces.contact import SDFGrid, evaluate_contact
+from sim.forces.elements import Context, StepInputs
+from sim.forces.loads import BodyGravity, LoadCase
 from sim.forces.springs import ConstantTension, StrandSet, TableLaw, UWLaw, evaluate_strands, fibre_areas
+from sim.model.outputs import cardan_yxz
+from sim.model.spine import VERTEBRAE, vertebra_bodies
 
 RNG = np.random.default_rng(20261213)
 
@@ -182,57 +186,68 @@ def test_contact_tangent_fd_with_body_motion():
 
 def _toy_props():
     props = {}
-    for i, v in enumerate(mbm.VERTEBRAE):
+    for i, v in enumerate(VERTEBRAE):
         z = 0.18 - 0.038 * i
         props[v] = mbm.MassProperties(0.1 + 0.01 * i, np.array([-0.01, 0.0, z]),
                                       np.diag([3e-5, 4.5e-5, 5e-5]) + 1e-6 * i, np.array([0.005, 0.0, z + 0.003]))
     return props
 
 
+def _toy_table(extra=()):
+    return vertebra_bodies(_toy_props(), ("L1", "L2", "L3", "L4", "L5")) + tuple(extra)
+
+
+def _gravity(mb, kin, tangent=False):
+    return BodyGravity().evaluate(Context(kin, mb, LoadCase(), StepInputs()), tangent=tangent)
+
+
 def test_jacobian_mapped_forces_equal_potential_gradient():
     """τ = Jᵀ W from Pinocchio LWA Jacobians equals −∂E/∂v of a potential of body-fixed points."""
-    mb = mbm.build_multibody(_toy_props())
+    props = _toy_props()
+    probe = props["L3"].body_com + np.array([0.004, -0.003, 0.006])
+    mb = mbm.build_multibody(_toy_table(), frames=[mbm.PointFrame("probe", "L3", tuple(probe))])
     data = mb.model.createData()
     q = pin.integrate(mb.model, mb.neutral(), 0.05 * RNG.standard_normal(mb.nv))
     body = np.array([0, 1, 2, 3, 4, 0, 2])
     p_ref = mb.origin_ref[body] + 0.01 * RNG.standard_normal((7, 3))
+    p_ref[6] = probe
     local = mb.local(body, p_ref)
     c = RNG.standard_normal((7, 3))
 
     def energy(qq):
         kin = mbm.kinematics(mb, data, qq, jacobian=False)
         P = mbm.points_world(kin, body, local)
-        return float(np.sum(c * P) + 50.0 * np.sum(P ** 2)) + mbm.gravity_energy(mb, kin)
+        return float(np.sum(c * P) + 50.0 * np.sum(P ** 2)) + _gravity(mb, kin).energy
 
     kin = mbm.kinematics(mb, data, q)
     P = mbm.points_world(kin, body, local)
     f = -(c + 100.0 * P)
-    W = mbm.gravity_wrenches(mb, kin)
+    W = _gravity(mb, kin).W
     for i, b in enumerate(body):
         s = mb.dof_of_body[b]
         W[6 * s:6 * s + 3] += f[i]
-        W[6 * s + 3:6 * s + 6] += np.cross(P[i] - kin.o[b], f[i])
+        W[6 * s + 3:6 * s + 6] += np.cross(P[i] - kin.p_WB[b], f[i])
     tau = kin.J.T @ W
     h = 1e-7
     tau_fd = np.array([-(energy(pin.integrate(mb.model, q, h * e)) - energy(pin.integrate(mb.model, q, -h * e))) / (2 * h)
                        for e in np.eye(mb.nv)])
     assert np.abs(tau - tau_fd).max() < 1e-6 * np.abs(tau).max()
-    # point Jacobian by rigid shift equals Pinocchio's frame Jacobian of an OP_FRAME at the point
-    fid = mbm.add_point_frame(mb, "probe", "L3", p_ref[2])
+    # point Jacobian by rigid shift equals Pinocchio's frame Jacobian of the OP_FRAME declared at the point
+    fid = mb.frame_ids["probe"]
     data2 = mb.model.createData()
     pin.computeJointJacobians(mb.model, data2, q)
     pin.updateFramePlacements(mb.model, data2)
     Jf = pin.getFrameJacobian(mb.model, data2, fid, pin.LOCAL_WORLD_ALIGNED)
     s = mb.dof_of_body[2]
     Jb = kin.J[6 * s:6 * s + 6]
-    r = P[2] - kin.o[2]
+    r = P[6] - kin.p_WB[2]
     Jp = Jb[:3] - mbm.skew(r) @ Jb[3:]
     assert np.allclose(Jf[:3], Jp, atol=1e-12)
-    assert np.allclose(data2.oMf[fid].translation, P[2], atol=1e-12)
+    assert np.allclose(data2.oMf[fid].translation, P[6], atol=1e-12)
 
 
 def test_absolute_increment_moves_bodies_by_delta_and_mass_matrix_block_diagonal():
-    mb = mbm.build_multibody(_toy_props())
+    mb = mbm.build_multibody(_toy_table())
     data = mb.model.createData()
     q = pin.integrate(mb.model, mb.neutral(), 0.05 * RNG.standard_normal(mb.nv))
     kin = mbm.kinematics(mb, data, q)
@@ -240,18 +255,102 @@ def test_absolute_increment_moves_bodies_by_delta_and_mass_matrix_block_diagonal
     q1 = mbm.apply_increment(mb, kin, delta)
     d = mbm.absolute_difference(kin, mbm.kinematics(mb, data, q1), mb)
     assert np.abs(d - delta).max() < 1e-10
+    # the SE(3) difference Jacobian: exact derivative of absolute_difference w.r.t. a further increment
+    kin1 = mbm.kinematics(mb, data, mbm.apply_increment(mb, kin, RNG.standard_normal(mb.nv) * 0.05))
+    D = mbm.difference_jacobian(kin, kin1, mb)
+    e = RNG.standard_normal(mb.nv)
+    hh = 1e-6
+    dp = mbm.absolute_difference(kin, mbm.kinematics(mb, data, mbm.apply_increment(mb, kin1, e, hh)), mb)
+    dm = mbm.absolute_difference(kin, mbm.kinematics(mb, data, mbm.apply_increment(mb, kin1, e, -hh)), mb)
+    assert np.abs((dp - dm) / (2 * hh) - D @ e).max() < 1e-8 * np.abs(D @ e).max()
     M = mbm.absolute_mass_matrix(mb, data, kin)
     for i in range(5):
         for j in range(5):
             if i != j:
                 assert np.abs(M[6 * i:6 * i + 6, 6 * j:6 * j + 6]).max() < 1e-12
-    b = mb.dynamic.index("L1")
-    s = mb.dof_of_body[0]
-    assert np.isclose(M[6 * s, 6 * s], mb.props["L1"].mass)
+    s = mb.dof_of_body[mb.body_index("L1")]
+    assert np.isclose(M[6 * s, 6 * s], mb.body("L1").mass)
+
+
+def _spatial_inertia(mass, com, inertia, origin):
+    """6×6 inertia [[m I, −m[c]×], [m[c]×, I_c − m[c]×[c]×]] about ``origin`` (world axes), c = com − origin."""
+    c = np.asarray(com) - np.asarray(origin)
+    S = mbm.skew(c)
+    return np.block([[mass * np.eye(3), -mass * S], [mass * S, inertia - mass * S @ S]])
+
+
+def test_welded_body_lumps_mass_gravity_and_damping_on_its_carrier():
+    """A 5 kg body welded to L1 (e.g. the thorax): no unknowns of its own, its pose follows L1, the
+    L1 block of the absolute mass matrix is the sum of both spatial inertias about L1's origin,
+    gravity acts at its COM on L1's unknowns (consistent with its energy), damping is lumped."""
+    props = _toy_props()
+    o1 = props["L1"].body_com
+    thorax = mbm.Body("thorax", "welded", o1 + np.array([0.0, 0.0, 0.12]), mass=5.0,
+                      com_ref=o1 + np.array([-0.02, 0.0, 0.15]), inertia=np.diag([0.08, 0.07, 0.03]),
+                      damping=(1.0, 0.5), parent="L1")
+    mb = mbm.build_multibody(_toy_table([thorax]))
+    plain = mbm.build_multibody(_toy_table())
+    assert mb.n_bodies == plain.n_bodies == 5 and mb.nv == plain.nv
+    it, i1 = mb.body_index("thorax"), mb.body_index("L1")
+    assert mb.carrier[it] == i1 and mb.dof_of_body[it] == mb.dof_of_body[i1]
+    data = mb.model.createData()
+    q = pin.integrate(mb.model, mb.neutral(), 0.05 * RNG.standard_normal(mb.nv))
+    kin = mbm.kinematics(mb, data, q)
+    assert np.allclose(kin.R_WB[it], kin.R_WB[i1], atol=1e-14)
+    assert np.allclose(kin.p_WB[it], kin.p_WB[i1] + kin.R_WB[i1] @ (thorax.origin_ref - o1), atol=1e-14)
+    # mass matrix at the reference pose: L1 block = L1 + thorax spatial inertias about L1's origin
+    kin0 = mbm.kinematics(mb, data, mb.neutral())
+    M = mbm.absolute_mass_matrix(mb, data, kin0)
+    s = 6 * mb.dof_of_body[i1]
+    mp = props["L1"]
+    expected = _spatial_inertia(mp.mass, mp.com, mp.inertia, o1) + _spatial_inertia(5.0, thorax.com_ref,
+                                                                                    thorax.inertia, o1)
+    assert np.allclose(M[s:s + 6, s:s + 6], expected, atol=1e-12)
+    # gravity: total force (m_L1 + m_thorax) g on L1; W = −∂E/∂δ and K = −∂W/∂δ by finite differences
+    g = _gravity(mb, kin, tangent=True)
+    assert np.allclose(g.W[s:s + 3], (mp.mass + 5.0) * mbm.GRAVITY)
+    h = 1e-7
+    for k in range(6 * mb.n_bodies):
+        e = np.zeros(6 * mb.n_bodies)
+        e[k] = 1.0
+        kp = mbm.kinematics(mb, data, mbm.apply_increment(mb, kin, e, h))
+        km = mbm.kinematics(mb, data, mbm.apply_increment(mb, kin, e, -h))
+        assert -(_gravity(mb, kp).energy - _gravity(mb, km).energy) / (2 * h) == pytest.approx(g.W[k], abs=1e-7)
+        assert np.allclose(-(_gravity(mb, kp).W - _gravity(mb, km).W) / (2 * h), g.Kbb[:, k], atol=1e-6)
+    # damping: the power of the lumped damping equals the thorax's own at its origin
+    C = mbm.rigid_damping(mb)
+    V = RNG.standard_normal(6 * mb.n_bodies)
+    v, w = V[s:s + 3], V[s + 3:s + 6]
+    vt = v + np.cross(w, thorax.origin_ref - o1)
+    P_L1 = 0.4 * v @ v + 0.2 * w @ w
+    assert V @ C @ V - (V @ mbm.rigid_damping(plain) @ V - P_L1) == pytest.approx(P_L1 + 1.0 * vt @ vt + 0.5 * w @ w)
+
+
+def test_prescribed_body_follows_its_pose_function_without_unknowns():
+    """A prescribed body (e.g. the lumbar wrapping body): pose = function of other bodies' poses."""
+    props = _toy_props()
+    i1, i3 = VERTEBRAE.index("L1"), VERTEBRAE.index("L3")
+
+    def between_L1_L3(R, p):
+        return R[i1], 0.5 * (p[i1] + p[i3])
+    wrap = mbm.Body("wrap", "prescribed", 0.5 * (props["L1"].body_com + props["L3"].body_com), pose=between_L1_L3)
+    mb = mbm.build_multibody(_toy_table([wrap]))
+    assert mb.n_bodies == 5 and mb.carrier[mb.body_index("wrap")] == -1 and mb.dof_of_body[mb.body_index("wrap")] == -1
+    data = mb.model.createData()
+    q = pin.integrate(mb.model, mb.neutral(), 0.1 * RNG.standard_normal(mb.nv))
+    kin = mbm.kinematics(mb, data, q)
+    iw = mb.body_index("wrap")
+    assert np.allclose(kin.R_WB[iw], kin.R_WB[i1]) and np.allclose(kin.p_WB[iw], 0.5 * (kin.p_WB[i1] + kin.p_WB[i3]))
+    # at the reference the pose function reproduces the table's reference origin
+    kin0 = mbm.kinematics(mb, data, mb.neutral())
+    assert np.allclose(kin0.p_WB[iw], wrap.origin_ref)
+    with pytest.raises(ValueError, match="pose function"):
+        mbm.Body("bad", "prescribed", np.zeros(3))
+    with pytest.raises(ValueError, match="no unknowns"):
+        mbm.build_multibody(_toy_table([wrap]), frames=[mbm.PointFrame("p", "wrap", (0.0, 0.0, 0.0))])
 
 
 def test_cardan_yxz_recovers_angles_and_sign_convention():
-    from sim.model.outputs import cardan_yxz
     a, b, c = 0.3, -0.2, 0.15
     Ry = pin.exp3(np.array([0, a, 0]))
     Rx = pin.exp3(np.array([b, 0, 0]))
