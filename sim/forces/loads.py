@@ -148,9 +148,10 @@ class PointLoad:
 
 
 def applied_load_elements(mb: Multibody, load: LoadCase) -> tuple:
-    """Body elements of a load case (the moment and the point forces; the follower load is the
-    model's FollowerPath element, which reads the load case itself)."""
-    out = [WorldMoment(mb.body_index(load.moment_body), np.asarray(load.moment_Nm, float))]
+    """Body elements of a load case (the moment if non-zero, and the point forces; the follower
+    load is the model's FollowerPath element, which reads the load case itself)."""
+    M = np.asarray(load.moment_Nm, float)
+    out = [WorldMoment(mb.body_index(load.moment_body), M)] if np.any(M != 0) else []
     for pf in load.point_forces:
         out.append(PointLoad(mb.body_index(pf.body), np.asarray(pf.point_ref, float), np.asarray(pf.force, float)))
     return tuple(out)

@@ -1,0 +1,197 @@
+"""Dynamic solver checks: backward-Euler decay of a one-DoF oscillator, objectivity of the facet
+stiffness damping, and the excitation response H = ∂V/∂e against finite differences of real
+implicit steps (a synthetic force element whose wrench is linear in an excitation input)."""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from preprocessing.passive.passive_model import load_passive_spine
+from sim.bodies import multibody as mbm
+from sim.bodies.multibody import kinematics, skew
+from sim.forces.elements import Context, ElementResult, StepInputs
+from sim.forces.loads import LoadCase, moment_in_load_frame
+from sim.model.spine import SpineModel, SpineOptions, build_spine_model
+from sim.solver import newton as solver
+
+RNG = np.random.default_rng(11)
+
+
+@dataclass(frozen=True, eq=False)
+class OriginSpring:
+    """Linear translational spring on a body's frame origin: W = −k (p − p0)."""
+
+    body: int
+    k: float
+    p0: np.ndarray
+    name: str = "spring"
+
+    def evaluate(self, ctx: Context, tangent: bool = True) -> ElementResult:
+        n = ctx.mb.n_bodies
+        i = ctx.mb.dof_of_body[self.body]
+        d = ctx.kin.p_WB[self.body] - self.p0
+        W = np.zeros(6 * n)
+        W[6 * i:6 * i + 3] = -self.k * d
+        K = np.zeros((6 * n, 6 * n))
+        K[6 * i:6 * i + 3, 6 * i:6 * i + 3] = self.k * np.eye(3)
+        return ElementResult(energy=0.5 * self.k * float(d @ d), W=W, Kbb=K if tangent else None)
+
+
+@dataclass(frozen=True, eq=False)
+class ExcitedPointForce:
+    """Synthetic muscle-like element: a world force f = B e at a body-fixed point (reference
+    position ``p_ref``), linear in the excitations e; d/de is reported as input "excitations"."""
+
+    body: int
+    p_ref: np.ndarray
+    B: np.ndarray              # (3, m) [N per unit excitation]
+    name: str = "excited force"
+
+    def evaluate(self, ctx: Context, tangent: bool = True) -> ElementResult:
+        mb, kin = ctx.mb, ctx.kin
+        n, m = mb.n_bodies, self.B.shape[1]
+        i = mb.dof_of_body[self.body]
+        r = kin.R_WB[self.body] @ (self.p_ref - mb.origin_ref[self.body])
+        e = np.asarray(ctx.inputs.excitations, float)
+        f = self.B @ (e if e.size else np.zeros(m))            # no excitations given: e = 0
+        W = np.zeros(6 * n)
+        W[6 * i:6 * i + 3] = f
+        W[6 * i + 3:6 * i + 6] = np.cross(r, f)
+        K = np.zeros((6 * n, 6 * n))
+        K[6 * i + 3:6 * i + 6, 6 * i + 3:6 * i + 6] = -skew(f) @ skew(r)
+        dW = np.zeros((6 * n, m))
+        dW[6 * i:6 * i + 3] = self.B
+        dW[6 * i + 3:6 * i + 6] = skew(r) @ self.B
+        return ElementResult(W=W, Kbb=K if tangent else None, d_inputs={"excitations": (None, dW)})
+
+
+def _one_body_model(mass=2.0, k=800.0):
+    body = mbm.Body("B", "dynamic", np.zeros(3), mass=mass, com_ref=np.zeros(3), inertia=np.diag([0.01, 0.02, 0.03]))
+    mb = mbm.build_multibody([body], gravity=np.zeros(3))
+    return SpineModel(mb, (), (OriginSpring(0, k, np.zeros(3)),), SpineOptions(gravity=False), {}, {}, {}, {})
+
+
+def test_backward_euler_oscillator_decays_by_the_analytic_factor():
+    """m ẍ + k x = 0 by implicit steps: in (ω x, v) the backward-Euler map is √(1 + h²ω²) times a
+    rotation, so the amplitude √(ω²x² + v²) decays by exactly (1 + h²ω²)^(-1/2) per step."""
+    mass, k, h = 2.0, 800.0, 0.01
+    model = _one_body_model(mass, k)
+    ws = solver.new_workspace(model)
+    omega = np.sqrt(k / mass)
+    st = solver.initial_state(model)
+    kin = kinematics(model.mb, ws.data, st.q)
+    st = st.replace(q=solver.apply_increment(model.mb, kin, np.r_[0.0, 0.0, 0.01, 0.0, 0.0, 0.0]))
+    opts = solver.SolverOptions(tol_force_N=1e-11)
+
+    def amplitude(s):
+        z = kinematics(model.mb, ws.data, s.q).p_WB[0, 2]
+        return np.hypot(omega * z, s.V[2])
+    a0 = amplitude(st)
+    n = 40
+    for _ in range(n):
+        st, info = solver.implicit_step(model, ws, st, LoadCase(), StepInputs(h=h), opts, max_iterations=4)
+        assert info.converged
+    expected = a0 * (1.0 + (h * omega) ** 2) ** (-n / 2)
+    assert amplitude(st) == pytest.approx(expected, rel=1e-9)
+    assert st.time == pytest.approx(n * h)
+    assert np.abs(st.V[[0, 1, 3, 4, 5]]).max() < 1e-12          # the other directions stay at rest
+
+
+@pytest.fixture(scope="module")
+def seg(vhp_geometry, tmp_path_factory):
+    data = load_passive_spine(vhp_geometry)
+    return build_spine_model(data, SpineOptions(levels=("L45",), dynamic=("L4",), follower=False, sdf_spacing_m=0.5e-3,
+                                                sdf_cache_dir=str(tmp_path_factory.mktemp("sdf"))))
+
+
+def _push_facets(model, st, depth=0.1e-3):
+    kin = kinematics(model.mb, model.mb.model.createData(), st.q)
+    u = [x.copy() for x in st.u]
+    for i, blk in enumerate(model.blocks):
+        if blk.contact is None:
+            continue
+        X = solver.block_positions(model, blk, kin, u[i])
+        R, o = kin.R_WB[blk.contact.body], kin.p_WB[blk.contact.body]
+        d, g, _ = blk.contact.grid.evaluate((X[blk.contact.nodes] - o) @ R)
+        pos = np.searchsorted(blk.free, blk.contact.nodes)
+        u[i][pos] -= (d + depth)[:, None] * (g @ R.T)
+    return st.replace(u=tuple(u))
+
+
+def test_facet_stiffness_damping_vanishes_for_a_rigid_motion(seg):
+    """The facet (deformed by contact at t_n) moved rigidly with its carrier vertebra L4 over the
+    step: zero damping force; a deformation of the same size gives a clearly non-zero one."""
+    ws = solver.new_workspace(seg)
+    st_n = _push_facets(seg, solver.initial_state(seg))
+    dyn = solver._dyn_context(seg, ws, st_n, 0.01, solver.SolverOptions())
+    Rw = pin.exp3(np.array([0.02, -0.03, 0.01]))
+    t = np.array([1e-4, -2e-4, 5e-5])
+    mb = seg.mb
+    i4 = mb.body_index("L4")
+    kin_n = dyn.kin_n
+    # rigid motion x -> Rw x + t of L4 and of every free node
+    M = pin.SE3(Rw @ kin_n.R_WB[i4], Rw @ kin_n.p_WB[i4] + t)
+    jid = int(mb.joint_of_body[i4])
+    q = st_n.q.copy()
+    iq = mb.model.joints[jid].idx_q
+    q[iq:iq + 7] = pin.SE3ToXYZQUAT(mb.model.jointPlacements[jid].inverse() * M)
+    moved = st_n.replace(q=q, u=tuple(x @ Rw.T + t for x in st_n.u))
+    kin = kinematics(mb, ws.data, moved.q)
+    ctx = Context(kin, mb, LoadCase(), StepInputs(h=0.01))
+    for k, blk in enumerate(seg.blocks):
+        if blk.kind != "facet":
+            continue
+        X = solver.block_positions(seg, blk, kin, moved.u[k])
+        sres = blk.elements[0].evaluate(ctx, X, tangent=False).detail
+        assert np.abs(sres.f_int).max() > 1e-3                          # the facet is stressed
+        d = solver._stiffness_damping(seg, blk, ctx, X, sres, dyn, k, tangent=False)
+        scale = 0.1 / 0.01 * np.abs(sres.f_int).max()
+        assert np.abs(d.f).max() < 1e-9 * scale
+        # a non-rigid motion of the free nodes: a damping force of the order β/h Δf_int
+        Xd = X.copy()
+        Xd[blk.free] += RNG.normal(0, 2e-5, (blk.n_free, 3))
+        sd = blk.elements[0].evaluate(ctx, Xd, tangent=False).detail
+        dd = solver._stiffness_damping(seg, blk, ctx, Xd, sd, dyn, k, tangent=False)
+        assert np.abs(dd.f).max() > 1e-3 * scale
+
+
+def test_excitation_response_matches_finite_differences_of_implicit_steps(seg):
+    """H = ∂V_{n+1}/∂e from the condensed system with the matrix right-hand side ∂R/∂e equals
+    (V(e + δ) − V(e))/δ of converged implicit steps of the L4/5 segment (FE disc and facets
+    condensed), for a synthetic element f = B e at a point of L4."""
+    i4 = seg.mb.body_index("L4")
+    B = np.array([[20.0, 0.0, -5.0], [0.0, 15.0, 5.0], [-10.0, 5.0, 30.0]])
+    p = seg.mb.origin_ref[i4] + np.array([0.03, 0.01, 0.005])
+    model = dataclasses.replace(seg, body_elements=seg.body_elements + (ExcitedPointForce(i4, p, B),))
+    ws = solver.new_workspace(model)
+    ref, _ = solver.reference_state(model, ws)
+    load = LoadCase(moment_Nm=moment_in_load_frame(model, 7.5, "flexion", body="L4"), moment_body="L4")
+    opts = solver.SolverOptions(tol_force_N=1e-9)
+    st, _ = solver.implicit_step(model, ws, ref, load, StepInputs(0.02, h=0.01, excitations=np.zeros(3)), opts,
+                                 max_iterations=10)
+    e = np.array([0.3, 0.1, 0.2])
+    inputs = StepInputs(0.04, time=st.time, h=0.01, excitations=e)
+    resp = solver.excitation_response(model, ws, st, load, inputs, opts)
+    assert resp.H.shape == (6, 3) and np.abs(resp.H).max() > 0
+    delta = 1e-4
+    s_0, _ = solver.implicit_step(model, solver.new_workspace(model), st, load, inputs, opts, max_iterations=10)
+    assert np.allclose(s_0.V, resp.v0, rtol=0, atol=1e-9 * np.abs(resp.v0).max())
+    for j in range(3):
+        ep = e.copy()
+        ep[j] += delta
+        s_p, _ = solver.implicit_step(model, solver.new_workspace(model), st, load,
+                                      dataclasses.replace(inputs, excitations=ep), opts, max_iterations=10)
+        fd = (s_p.V - s_0.V) / delta
+        err = np.abs(fd - resp.H[:, j]).max() / np.abs(resp.H[:, j]).max()
+        print(f"excitation {j}: |H_fd - H| / |H| = {err:.2e}")
+        assert err < 1e-4, (j, fd, resp.H[:, j])
+    # the rigid-only right-hand side is solved exactly by solve_rigid on the same factors
+    Rr = np.zeros((model.n_rigid, 3))
+    Rr[:3] = B
+    dr = solver.solve_rigid(ws.factors, Rr)
+    dr2, _ = solver.solve_condensed(model, ws, ws.factors, Rr, [np.zeros((3 * b.n_free, 3)) for b in model.blocks])
+    assert np.allclose(dr, dr2, rtol=0, atol=1e-12 * np.abs(dr).max())
