@@ -422,7 +422,9 @@ def assemble(model: SpineModel, ws: Workspace, state: State, load: LoadCase, inp
         Vv = absolute_difference(dyn.kin_n, kin, mb) / dyn.h
         R -= dyn.M @ (Vv - dyn.V_n) / dyn.h + dyn.C @ Vv
         if tangent:
-            K += dyn.M / dyn.h ** 2 + dyn.C / dyn.h
+            # exact: ∂V/∂δ = D/h with D the derivative of the SE(3) log of the step's rotation
+            D = difference_jacobian(dyn.kin_n, kin, mb)
+            K += (dyn.M / dyn.h ** 2 + dyn.C / dyn.h) @ D
     ws.stats["assemblies"] += 1
     return Assembly(kin, evs, R, K, float(energy), dR)
 

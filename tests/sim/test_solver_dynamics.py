@@ -161,7 +161,7 @@ def test_facet_stiffness_damping_vanishes_for_a_rigid_motion(seg):
 
 def test_excitation_response_matches_finite_differences_of_implicit_steps(seg):
     """H = ∂V_{n+1}/∂e from the condensed system with the matrix right-hand side ∂R/∂e equals
-    (V(e + δ) − V(e))/δ of converged implicit steps of the L4/5 segment (FE disc and facets
+    (V(e + δ) − V(e − δ))/2δ of converged implicit steps of the L4/5 segment (FE disc and facets
     condensed), for a synthetic element f = B e at a point of L4."""
     i4 = seg.mb.body_index("L4")
     B = np.array([[20.0, 0.0, -5.0], [0.0, 15.0, 5.0], [-10.0, 5.0, 30.0]])
@@ -177,18 +177,21 @@ def test_excitation_response_matches_finite_differences_of_implicit_steps(seg):
     inputs = StepInputs(0.04, time=st.time, h=0.01, excitations=e)
     resp = solver.excitation_response(model, ws, st, load, inputs, opts)
     assert resp.H.shape == (6, 3) and np.abs(resp.H).max() > 0
-    delta = 1e-4
+    delta = 1e-3
     s_0, _ = solver.implicit_step(model, solver.new_workspace(model), st, load, inputs, opts, max_iterations=10)
     assert np.allclose(s_0.V, resp.v0, rtol=0, atol=1e-9 * np.abs(resp.v0).max())
+
+    def V(ej):
+        s1, _ = solver.implicit_step(model, solver.new_workspace(model), st, load,
+                                     dataclasses.replace(inputs, excitations=ej), opts, max_iterations=10)
+        return s1.V
     for j in range(3):
-        ep = e.copy()
-        ep[j] += delta
-        s_p, _ = solver.implicit_step(model, solver.new_workspace(model), st, load,
-                                      dataclasses.replace(inputs, excitations=ep), opts, max_iterations=10)
-        fd = (s_p.V - s_0.V) / delta
+        d = np.zeros(3)
+        d[j] = delta
+        fd = (V(e + d) - V(e - d)) / (2 * delta)         # central: truncation O(δ²)
         err = np.abs(fd - resp.H[:, j]).max() / np.abs(resp.H[:, j]).max()
         print(f"excitation {j}: |H_fd - H| / |H| = {err:.2e}")
-        assert err < 1e-4, (j, fd, resp.H[:, j])
+        assert err < 1e-6, (j, fd, resp.H[:, j])
     # the rigid-only right-hand side is solved exactly by solve_rigid on the same factors
     Rr = np.zeros((model.n_rigid, 3))
     Rr[:3] = B
