@@ -8,10 +8,10 @@ reference_data:
   mirror: null
 
 passive:
-  # Passive hybrid FE-MB L1-S1 model (issue 3; docs/passive.md; schema workflow/schemas/passive.schema.yaml).
+  # Passive hybrid FE-MB L1-S1 model (Remus et al. 2021; docs/passive.md; schema workflow/schemas/passive.schema.yaml).
   moment_Nm: 7.5                        # ROM pure moments on L1
   follower_N: 500.0                     # follower load of the FL_ cases
-  combined_modes: true                  # spec §6 combined modes (unverified assignment)
+  combined_modes: true                  # the four combined modes of Dreischarf et al. (2014)
   output_steps: 3                       # recorded moment increments per case
   load_steps: 1                         # Newton load steps per increment (auto cut-back)
   tol_force_N: 1.0e-3                   # residual max-norm (moments / 0.01 m)
@@ -22,7 +22,6 @@ passive:
   facet_variant: v2_extruded            # v2_extruded | v1_legacy
   sdf_spacing_m: 0.25e-3
   sdf_margin_m: 5.0e-3                  # SDF grid = contact nodes' box + margin
-  sdf_cache_dir: results/passive/sdf_cache
   compression_force_N: 1000.0           # isolated L4/5 IDP check
   benchmark_steps: 5
   workers: 2                            # ROM cases in parallel processes

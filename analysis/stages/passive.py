@@ -5,6 +5,7 @@ filled in): every key is present, no fallbacks here.
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import time
@@ -33,8 +34,22 @@ def _geometry(record: str | Path) -> Path:
     return reference_data.vhp_geometry(Path(record).parent)
 
 
-def options_from_config(cfg: dict) -> tuple[SpineOptions, SolverOptions]:
-    return SpineOptions.from_mapping(cfg), SolverOptions.from_mapping(cfg)
+def options_from_config(cfg: dict, sdf_grids: str | Path | None = None) -> tuple[SpineOptions, SolverOptions]:
+    """Model and solver options from the validated section; ``sdf_grids``: the directory of the
+    signed-distance grids (output of rule passive_sdf_grids)."""
+    so = dataclasses.replace(SpineOptions.from_mapping(cfg), sdf_cache_dir=None if sdf_grids is None else str(sdf_grids))
+    return so, SolverOptions.from_mapping(cfg)
+
+
+def run_sdf_stage(record, cfg: dict, out_dir) -> None:
+    """Build the full model once with the configured facet variant and SDF grid: every grid the
+    passive rules need is written to ``out_dir`` (deterministic: same meshes, same values)."""
+    so, _ = options_from_config(cfg, out_dir)
+    t0 = time.perf_counter()
+    Path(out_dir).mkdir(parents=True, exist_ok=True)
+    build_spine_model(load_passive_spine(_geometry(record)), so)
+    log.info("SDF grids in %s: %d files, %.1f s", out_dir, len(list(Path(out_dir).glob("*.npz"))),
+             time.perf_counter() - t0)
 
 
 def select_cases(cfg: dict) -> list:
@@ -48,9 +63,9 @@ def select_cases(cfg: dict) -> list:
     return [c for c in cases if c.name in set(cfg["cases"])]
 
 
-def run_rom_stage(record, cfg: dict, out: dict, reference_table: str | Path | None = None,
+def run_rom_stage(record, sdf_grids, cfg: dict, out: dict, reference_table: str | Path | None = None,
                   comparison: str | Path | None = None) -> None:
-    so, opts = options_from_config(cfg)
+    so, opts = options_from_config(cfg, sdf_grids)
     t0 = time.perf_counter()
     model = build_spine_model(load_passive_spine(_geometry(record)), so)
     ref, rres = reference_state(model, new_workspace(model), opts)
@@ -87,8 +102,8 @@ def run_rom_stage(record, cfg: dict, out: dict, reference_table: str | Path | No
     write_json(out["summary"], summary)
 
 
-def run_checks_stage(record, cfg: dict, out_path, verification_path=None) -> None:
-    so, opts = options_from_config(cfg)
+def run_checks_stage(record, sdf_grids, cfg: dict, out_path, verification_path=None) -> None:
+    so, opts = options_from_config(cfg, sdf_grids)
     data = load_passive_spine(_geometry(record))
     res = {}
     bar = tqdm(total=3, desc="passive checks")
@@ -108,7 +123,8 @@ def run_checks_stage(record, cfg: dict, out_path, verification_path=None) -> Non
             verification_table(res).to_csv(tmp, index=False, float_format="%.4g")
 
 
-def run_benchmark_stage(record, cfg: dict, out_path) -> None:
-    res = run_benchmark(_geometry(record), SpineOptions.from_mapping(cfg), steps=int(cfg["benchmark_steps"]))
+def run_benchmark_stage(record, sdf_grids, cfg: dict, out_path) -> None:
+    so, _ = options_from_config(cfg, sdf_grids)
+    res = run_benchmark(_geometry(record), so, steps=int(cfg["benchmark_steps"]))
     write_json(out_path, res)
     log.info("benchmark: %s", json.dumps({k: v for k, v in res.items() if isinstance(v, (int, float))}))

@@ -1,4 +1,4 @@
-"""Kinematically driven lumbar wrapping body (methods §2.2, "The lumbar wrapping body was connected ...").
+"""Kinematically driven lumbar wrapping body (Remus et al. 2023, Sect. 2.2, "The lumbar wrapping body was connected ...").
 
 Paper text (paraphrased): hinge + slider from the sacrum, both joint centres in the L5 superior articular
 process (x = -0.02 m, z = 0.0345 m).  Coordinates: (1) rotation about the joint y-axis, (2) translation

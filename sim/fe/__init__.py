@@ -3,9 +3,9 @@
 Public API (SI units throughout; details and derivations in docs/fe.md)::
 
     # materials (frozen dataclasses, Pa)                       sim.fe.materials
-    Yeoh(C1, C2, C3, K)              W = Σ C_i (Ī1-3)^i + K/2 (J-1)²          (NP, spec §3.1)
-    MooneyRivlin(C10, C01, K)        W = C10(Ī1-3) + C01(Ī2-3) + K/2 (J-1)²   (AN, spec §3.2)
-    NeoHookean(mu, lam)              W = μ/2(I1-3) - μ lnJ + λ/2 (lnJ)²        (facets, spec §3.6)
+    Yeoh(C1, C2, C3, K)              W = Σ C_i (Ī1-3)^i + K/2 (J-1)²          (NP, LSSBase.java l. 1456-1469)
+    MooneyRivlin(C10, C01, K)        W = C10(Ī1-3) + C01(Ī2-3) + K/2 (J-1)²   (AN, LSSBase.java l. 1471-1484)
+    NeoHookean(mu, lam)              W = μ/2(I1-3) - μ lnJ + λ/2 (lnJ)²        (facets, LSSBase.java l. 1379-1447)
     NeoHookean.from_E_nu(E, nu)
     NP = Yeoh(0.2e6, 0.2e6, 6.0e6, 1.8e8); AN = MooneyRivlin(0.18e6, 0.045e6, 2.25e6)
     FACET = NeoHookean.from_E_nu(3.5e6, 0.4)   # μ = 1.25 MPa, λ = 5 MPa
@@ -29,7 +29,7 @@ Public API (SI units throughout; details and derivations in docs/fe.md)::
         (then energy = inf, f_int = NaN, K = None); detF (ne,ng); sigma_m_gp (ne,ng) Pa; ok.
 
     nodal_pressure(model, result, nodes=None, elements=None) -> (n,) Pa, -σ_m node-averaged
-        (compression +) over all or the selected elements; IDP (spec §5.4) =
+        (compression +) over all or the selected elements; IDP (LSSBase.java at tag V1.1, IDP and facet-force probes) =
         nodal_pressure(model, result, nodes=disc.np_nodes, elements=disc.region == 0).mean()
     cauchy_stress(model, x) -> (ne, ng, 3, 3) Pa (σ = σ_dev + p_e I with mean dilatation)
     lumped_mass(model, density per material or element [kg/m³], scheme="rowsum"|"equal") -> (n,) kg

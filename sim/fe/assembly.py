@@ -7,7 +7,7 @@ vectorised over elements (no per-element Python loop). Theory and index conventi
 
 Volumetric treatment (``volumetric=``):
 
-* ``"mean_dilatation"`` (default, spec §3.3; ArtiSynth soft incompressibility ELEMENT): for every
+* ``"mean_dilatation"`` (default, LSSBase.java l. 1501-1528; ArtiSynth soft incompressibility ELEMENT): for every
   element whose material has a bulk modulus K > 0 (Yeoh, Mooney–Rivlin) one pressure
   p_e = K (J̄_e - 1), J̄_e = V_e / V0_e, energy V0_e K/2 (J̄_e - 1)²; the isochoric part is evaluated
   at each Gauss point with the local J.
@@ -567,7 +567,7 @@ def cauchy_stress(model: SolidModel, x) -> np.ndarray:
 
 
 def nodal_pressure(model: SolidModel, result: SolidResult, nodes=None, elements=None) -> np.ndarray:
-    """Node-averaged hydrostatic pressure -σ_m [Pa], positive in compression (spec §5.4).
+    """Node-averaged hydrostatic pressure -σ_m [Pa], positive in compression (LSSBase.java at tag V1.1, IDP and facet-force probes).
 
     Gauss-point values of σ_m = tr σ / 3 are extrapolated to the element nodes with the inverse
     shape-function matrix (ArtiSynth nodal stress) and averaged over the elements sharing a node.
@@ -595,9 +595,9 @@ def nodal_pressure(model: SolidModel, result: SolidResult, nodes=None, elements=
 
 
 def lumped_mass(model: SolidModel, density, scheme: str = "rowsum") -> np.ndarray:
-    """Diagonal (lumped) nodal masses [kg], (n,) (spec §3.7: ArtiSynth uses a lumped mass).
+    """Diagonal (lumped) nodal masses [kg], (n,) (ArtiSynth FemModel.java l. 300-304: ArtiSynth uses a lumped mass).
 
-    ``density``: one value per material of ``model.materials`` [kg/m³] (spec §1.3: NP 1000, AN 1200,
+    ``density``: one value per material of ``model.materials`` [kg/m³] (LSSBase.java l. 2105-2111: NP 1000, AN 1200,
     facets 1e-8) or one per element. ``scheme``: ``"rowsum"`` (m_a = Σ_e ρ_e ∫ N_a dV0, the row sum of
     the consistent mass) or ``"equal"`` (ρ_e V0_e / k to each node). Which rule ArtiSynth applies is
     not checked here, so it is a parameter; both give the exact total mass.

@@ -1,4 +1,4 @@
-"""Hyperelastic materials of the passive disc and facet FE parts (spec §3.1, §3.2, §3.6).
+"""Hyperelastic materials of the passive disc and facet FE parts (LSSBase.java l. 1379-1484).
 
 Every material returns, per Gauss point, the strain-energy density and the second Piola–Kirchhoff
 stress and material tangent in a compact *invariant basis*. With C = FᵀF, C⁻¹ and the basis
@@ -14,7 +14,7 @@ building the 3×3×3×3 tensors (see docs/fe.md).
 * :class:`Yeoh` (NP) and :class:`MooneyRivlin` (AN) are *isochoric* energies in Ī1 = J^(-2/3) I1 and
   Ī2 = J^(-4/3) I2 plus the bulk term U(J) = K/2 (J-1)² (ArtiSynth's QUADRATIC bulk potential). The
   bulk term is not evaluated here; the solid kernel applies it per element by mean dilatation
-  (spec §3.3) or, as an ablation, per Gauss point.
+  (LSSBase.java l. 1501-1528) or, as an ablation, per Gauss point.
 * :class:`NeoHookean` (facets) is fully compressible, W = μ/2 (I1-3) - μ ln J + λ/2 (ln J)².
 """
 from __future__ import annotations
@@ -167,12 +167,12 @@ def _isochoric(mat, J, I1, I2, tangent):
     return W, beta, M, s_I, s_c
 
 
-# ---- spec values (passive_model.md §3.1, §3.2, §3.6) -------------------------------------------
-#: Nucleus pulposus, Yeoh [Pa] (spec §3.1, B:1458): C1 = C2 = 0.2 MPa, C3 = 6 MPa, K = 180 MPa.
+# ---- values of LSSBase.java l. 1379-1484 ----------------------------------------------------------
+#: Nucleus pulposus, Yeoh [Pa] (LSSBase.java l. 1456-1469): C1 = C2 = 0.2 MPa, C3 = 6 MPa, K = 180 MPa.
 NP = Yeoh(C1=0.20e6, C2=0.20e6, C3=6.0e6, K=1.80e8)
-#: Annulus ground substance, Mooney–Rivlin [Pa] (spec §3.2): K = 2(C10+C01)/(1-2·0.4) = 2.25 MPa.
+#: Annulus ground substance, Mooney–Rivlin [Pa] (LSSBase.java l. 1471-1484): K = 2(C10+C01)/(1-2·0.4) = 2.25 MPa.
 AN = MooneyRivlin(C10=0.18e6, C01=0.045e6, K=2.0 * (0.18e6 + 0.045e6) / (1.0 - 2.0 * 0.40))
-#: Facet cartilage, compressible Neo-Hookean from E = 3.5 MPa, ν = 0.4 (spec §3.6): μ = 1.25 MPa, λ = 5 MPa.
+#: Facet cartilage, compressible Neo-Hookean from E = 3.5 MPa, ν = 0.4 (LSSBase.java l. 1379-1447): μ = 1.25 MPa, λ = 5 MPa.
 FACET = NeoHookean.from_E_nu(3.5e6, 0.40)
 
 Material = Yeoh | MooneyRivlin | NeoHookean

@@ -1,6 +1,6 @@
 """Facet joints: FE inferior facets in frictionless unilateral contact with the rigid articular process.
 
-**FE facet geometry (variant ``v2_extruded``, spec §4.3.2, the default).** For each of the 10
+**FE facet geometry (variant ``v2_extruded``, LSSBase.java l. 1723-1877, the default).** For each of the 10
 inferior-facet OBJ surfaces of the upper vertebra:
 
 1. translate the surface by 0.5 mm along the normalised sum of the file ``vn`` normals;
@@ -10,7 +10,7 @@ inferior-facet OBJ surfaces of the upper vertebra:
    upper vertebra.
 
 Variant ``v1_legacy`` uses the V1.x wedge6 meshes from ``.node/.elem`` with their ``_RB.txt``
-attached back layer (spec §4.3.1); the free nodes are the contact nodes.
+attached back layer (LSSBase.java at tag V1.1, l. 1720-1790); the free nodes are the contact nodes.
 
 **Contact.** Penalty on the signed distance d of each free facet node to the closed articular-process
 (PD) mesh of the lower vertebra (d > 0 outside): E = ½ k_i min(d, 0)², k_i = k_A · A_i with A_i the
@@ -43,8 +43,8 @@ from sim.forces.elements import Context, ElementResult
 
 log = logging.getLogger(__name__)
 
-GAP_M = 0.5e-3          # initial translation [m], spec §4.3.2 [B:1764]
-THICKNESS_M = 1.5e-3    # extrusion thickness [m], spec §4.3.2 [B:1779-1805]
+GAP_M = 0.5e-3          # initial translation [m], LSSBase.java l. 1764
+THICKNESS_M = 1.5e-3    # extrusion thickness [m], LSSBase.java l. 1779-1805
 SMOOTHING_M = 20e-6     # penalty onset smoothing δ [m] (quadratic force up to 20 µm penetration)
 
 
@@ -85,7 +85,7 @@ def _wedge_volumes(X, conn):
 
 
 def extruded_facet(surface, level: str, side: str) -> FacetMesh:
-    """v2.0 extruded facet from an inferior-facet TriMesh with file normals (spec §4.3.2)."""
+    """v2.0 extruded facet from an inferior-facet TriMesh with file normals (LSSBase.java l. 1723-1877)."""
     V = np.asarray(surface.vertices, float)
     F = np.asarray(surface.faces, np.int64)
     if surface.face_normals_file is None:
@@ -108,7 +108,7 @@ def extruded_facet(surface, level: str, side: str) -> FacetMesh:
 
 
 def legacy_facet(joint) -> FacetMesh:
-    """V1.x wedge6 facet (FEPart + indices of the attached back layer), spec §4.3.1."""
+    """V1.x wedge6 facet (FEPart + indices of the attached back layer), LSSBase.java at tag V1.1, l. 1720-1790."""
     part = joint.legacy_fe
     if part is None:
         raise ValueError(f"facet {joint.level}{joint.side}: no legacy FE mesh in the data")

@@ -2,22 +2,22 @@
 
 A *strand set* is ``ns`` polylines with the same number of points, given as indices into a point
 array X (np, 3). Its length is l = Σ |X[p_{j+1}] − X[p_j]|, one scalar tension T(l) acts along every
-segment, so a point P_j receives f_j = T (u_j − u_{j−1}) (u: unit segment vectors; spec §3.4). A
+segment, so a point P_j receives f_j = T (u_j − u_{j−1}) (u: unit segment vectors; LSSBase.java l. 509-807, 2537-2656). A
 two-point spring is a strand of 2 points.
 
 Energy, force and tangent are consistent: f = −∂E/∂X and K = −∂f/∂X = T'(l) g gᵀ + T Σ_seg
 (I − u uᵀ)/ℓ ⊗ [[1, −1], [−1, 1]] with g = ∂l/∂X. The rate (damping) terms of the ArtiSynth
 materials (d_s = 0.001 N, c_n = 0.003) are not part of the static laws; they are negligible.
 
-Laws (all with exact derivatives, unlike the Java Jacobians, spec §8.5):
+Laws (all with exact derivatives, unlike the Java Jacobians, MyUWLigamentMaterial.java / LookUpTableMaterial.java):
 
-* :class:`UWLaw` — ``MyUWLigamentMaterial`` with pre-tension (spec §3.5): l0 = L_geo (1 + eps_r),
+* :class:`UWLaw` — ``MyUWLigamentMaterial`` with pre-tension (MyUWLigamentMaterial.java l. 69-110): l0 = L_geo (1 + eps_r),
   ε = (l − l0)/l0, T = k ε²/(2 eps_t) for 0 < ε < eps_t, T = k (ε − eps_t/2) beyond, 0 if ε ≤ 0;
   k is per spring/strand [N].
-* :class:`TableLaw` — LookUpTableMaterial of the collagen fibres (spec §3.4): T = A σ(ε) for ε > 0,
+* :class:`TableLaw` — LookUpTableMaterial of the collagen fibres (LSSBase.java l. 509-807, 2537-2656): T = A σ(ε) for ε > 0,
   σ piecewise linear in the table (main / dorsal / lateral), l0 = initial length (no pre-strain).
 * :class:`ConstantTension` — the follower-load muscles (SimpleAxialMuscle with zero stiffness and
-  damping, spec §5.2): T = const (ramped), energy T·l, so the path force has a potential.
+  damping, LSSBase.java l. 1000-1068, 1285-1373): T = const (ramped), energy T·l, so the path force has a potential.
 """
 from __future__ import annotations
 
@@ -181,12 +181,12 @@ def evaluate_strands(s: StrandSet, X: np.ndarray, tangent: bool = True, scale: f
 
 
 # ------------------------------------------------------------------------- collagen fibres
-RADIAL_FRACTIONS = {"R1I": 0.65, "R1A": 0.738, "R2A": 0.825, "R3A": 0.913, "R4A": 1.0}   # spec §3.4
-FIBRE_VOLUME_FRACTION = 0.16                                                         # spec §3.4
+RADIAL_FRACTIONS = {"R1I": 0.65, "R1A": 0.738, "R2A": 0.825, "R3A": 0.913, "R4A": 1.0}   # LSSBase.java l. 509-807, 2537-2656
+FIBRE_VOLUME_FRACTION = 0.16                                                         # LSSBase.java l. 509-807, 2537-2656
 
 
 def fibre_areas(volume_an_m3: float, fractions: np.ndarray, total_lengths_m: np.ndarray) -> tuple[float, np.ndarray]:
-    """r_ref = sqrt(0.16 V_AN / (π Σ f_i² L_i)); A_i = π (f_i r_ref)² (spec §3.4). Returns (r_ref, A_i)."""
+    """r_ref = sqrt(0.16 V_AN / (π Σ f_i² L_i)); A_i = π (f_i r_ref)² (LSSBase.java l. 509-807, 2537-2656). Returns (r_ref, A_i)."""
     f = np.asarray(fractions, float)
     L = np.asarray(total_lengths_m, float)
     r_ref = np.sqrt(FIBRE_VOLUME_FRACTION * volume_an_m3 / (np.pi * np.sum(f ** 2 * L)))

@@ -1,17 +1,18 @@
-"""Measured quantities of a solved spine state (spec §5.3, §5.4) and VTU export.
+"""Measured quantities of a solved spine state (LSSBase.java l. 1300-1372; IDP and facet force as in
+LSSBase.java at tag V1.1) and VTU export.
 
 * **Intervertebral rotation** of segment Lk/L(k+1): the Lk load frame (origin at the Lk
-  vertebral-body COM, axes of spec §5.2) is attached to both Lk and L(k+1) with the same initial pose.
+  vertebral-body COM, axes of LSSBase.java l. 1000-1068, 1285-1373) is attached to both Lk and L(k+1) with the same initial pose.
   R_rel = (R_lower R0)ᵀ (R_upper R0); the rotation *from the reference state* is
   Δ = R_rel,refᵀ R_rel, decomposed as **Cardan y–x′–z″**: Δ = R_y(flexion) R_x(lateral bending)
-  R_z(axial rotation). Signs follow the moment axes of spec §5.2: flexion +, extension −;
+  R_z(axial rotation). Signs follow the moment axes of LSSBase.java l. 1000-1068, 1285-1373: flexion +, extension −;
   right lateral bending +, left −; left axial rotation +, right −. ``L1-S1`` (total) uses the L1
   frame on L1 and on S1.
-* **IDP** = mean over all NP nodes of the nodal pressure −σ_m (spec §5.4). As in ArtiSynth, where
+* **IDP** = mean over all NP nodes of the nodal pressure −σ_m (LSSBase.java at tag V1.1, IDP and facet-force probes). As in ArtiSynth, where
   the NP is its own FEM, each NP node averages −p_e over its adjacent **NP elements only** (with mean
   dilatation σ_m = p_e is constant per element). ``sim.fe.nodal_pressure`` averages over all disc
   elements (NP and AN) and gives a lower value at the NP/AN interface; both are reported.
-* **Facet force** = Σ |f_contact| over the contact nodes (spec §5.4: sum of magnitudes), plus the
+* **Facet force** = Σ |f_contact| over the contact nodes (LSSBase.java at tag V1.1, IDP and facet-force probes: sum of magnitudes), plus the
   magnitude of the resultant.
 * **Ligament forces**: sum of the spring/strand tensions per ligament [N].
 * **Disc height**: distance between the centroids of the bonded top and bottom node sets [m].

@@ -1,4 +1,4 @@
-"""Frozen assembled passive spine model (spec §4): vertebrae, discs, facets, ligaments, follower load.
+"""Frozen assembled passive spine model (LSSBase.java): vertebrae, discs, facets, ligaments, follower load.
 
 The model is a set of **blocks**. A block owns an array of points; each point is either *free*
 (an FE node with its own 3 unknowns) or *attached* to a vertebra (body index + body-frame
@@ -8,11 +8,11 @@ static condensation exploits:
 
 * ``disc Lxy``   — hex8 disc (NP Yeoh + AN Mooney–Rivlin, sim.fe), 2040/5 collagen-fibre strands
   (LUT law), ALL/PLL multi-point strands (UW law; end markers on the vertebrae, 5 interior AN nodes).
-  Top face nodes → upper vertebra, bottom face nodes → lower vertebra (spec §4.1).
+  Top face nodes → upper vertebra, bottom face nodes → lower vertebra (LSSBase.java l. 1537-1711).
 * ``facet Lxy s`` — wedge6 Neo-Hookean cartilage layer, back layer attached to the upper vertebra,
-  free front layer in penalty contact with the articular-process SDF of the lower vertebra (§4.3).
+  free front layer in penalty contact with the articular-process SDF of the lower vertebra (LSSBase.java l. 1723-1877).
 * ``ligaments Lxy`` — the 44 two-point UW springs of one level (no free points).
-* ``follower`` — the two follower-load paths through 6 body-fixed particles each (§5.2).
+* ``follower`` — the two follower-load paths through 6 body-fixed particles each (LSSBase.java l. 1000-1068, 1285-1373).
 """
 from __future__ import annotations
 
@@ -37,20 +37,20 @@ LEVEL_BODIES = {"L12": ("L1", "L2"), "L23": ("L2", "L3"), "L34": ("L3", "L4"), "
                 "L51": ("L5", "S1")}
 REGIONS = ("main", "dorsal", "lateral")
 
-#: Follower-load particles (x, ±y, z) [mm], spec §5.2 [B:1016-1027]
+#: Follower-load particles (x, ±y, z) [mm], LSSBase.java l. 1016-1027
 FOLLOWER_POINTS_MM = {"L1": (-7.00, 23.80, 183.70), "L2": (6.70, 23.70, 146.30), "L3": (11.40, 24.20, 105.20),
                       "L4": (15.00, 25.20, 64.10), "L5": (10.80, 26.60, 23.60), "S1": (-6.70, 27.90, -4.00)}
 
-#: Load / segment frame axes X and Z per vertebra, spec §5.2 table [calc from B:1315-1324]
+#: Load / segment frame axes X and Z per vertebra [computed from LSSBase.java l. 1315-1324]
 FRAME_AXES = {"L1": ((0.963, 0.005, 0.269), (-0.269, -0.002, 0.963)),
               "L2": ((0.984, 0.001, 0.181), (-0.181, 0.000, 0.984)),
               "L3": ((0.997, 0.0, 0.079), (-0.079, 0.0, 0.997)),
               "L4": ((0.998, 0.0, -0.068), (0.068, 0.0, 0.998)),
               "L5": ((0.936, 0.0, -0.353), (0.353, 0.0, 0.936))}
 
-NP_DENSITY, AN_DENSITY, FACET_DENSITY = 1000.0, 1200.0, 1e-8      # kg/m³ spec §1.3
-FIBRE_NODE_DAMPING = 10.0                                        # N s/m spec §3.4
-#: rigid-body damping (translational N s/m, rotational N m s/rad) of the vertebrae, §4.4
+NP_DENSITY, AN_DENSITY, FACET_DENSITY = 1000.0, 1200.0, 1e-8      # kg/m³ LSSBase.java l. 2105-2111
+FIBRE_NODE_DAMPING = 10.0                                        # N s/m LSSBase.java l. 509-807, 2537-2656
+#: rigid-body damping (translational N s/m, rotational N m s/rad) of the vertebrae, LSSBase.java l. 1884-1900
 VERTEBRA_DAMPING = {"L1": (0.4, 0.2), "L2": (0.2, 0.1), "L3": (0.2, 0.1), "L4": (0.2, 0.1), "L5": (0.2, 0.1)}
 
 
@@ -364,7 +364,7 @@ def build_spine_model(data, options: SpineOptions = SpineOptions()) -> SpineMode
 def vertebra_bodies(props: dict, dynamic: tuple[str, ...]) -> tuple[Body, ...]:
     """Body table of the lumbar spine: L1…L5 dynamic (those in ``dynamic``; the others fixed), S1
     fixed. Each dynamic vertebra's joint parent is the next dynamic vertebra below it (or the
-    ground); frame origin = vertebral-body COM; mass properties and damping (§4.4) per row."""
+    ground); frame origin = vertebral-body COM; mass properties and damping (LSSBase.java l. 1884-1900) per row."""
     rows = []
     for k, v in enumerate(VERTEBRAE):
         mp = props[v]

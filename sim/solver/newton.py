@@ -47,7 +47,7 @@ from sim.model.spine import SpineModel
 
 log = logging.getLogger(__name__)
 L_REF = 0.01            # m: moments are compared with forces as M / L_REF in the residual norm
-ALPHA_RAYLEIGH = 2.0    # mass damping on FE nodes [1/s], ArtiSynth FemModel3d default of the disc parts (§3.7)
+ALPHA_RAYLEIGH = 2.0    # mass damping on FE nodes [1/s], ArtiSynth FemModel3d default of the disc parts (ArtiSynth FemModel.java l. 300-304)
 
 __all__ = ["ConvergenceError", "StepFailed", "InvertedElementError", "SolverOptions", "State", "Workspace",
            "StepInputs", "initial_state", "new_workspace", "assemble", "factorise", "solve_condensed", "solve_rigid",

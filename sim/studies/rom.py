@@ -1,8 +1,8 @@
-"""Range of motion of the passive L1–S1 model: pure moments ± follower load and combined modes (spec §6).
+"""Range of motion of the passive L1–S1 model: pure moments ± follower load and combined modes (Remus et al. 2021; Dreischarf et al. 2014).
 
 Every case starts from the reference (settled) state. With a follower load the FL is ramped first
 (phase 1, moment 0), then the moment is ramped in ``n_output`` equal increments with the FL held
-(phase 2); rotations are always measured from the reference state (spec §5.3, Cardan y–x′–z″, see
+(phase 2); rotations are always measured from the reference state (LSSBase.java l. 1300-1372, Cardan y–x′–z″, see
 sim.model.outputs). One row per (case, moment increment, level) in ``rom.csv``:
 
 case, moment_Nm (applied magnitude at that increment, ≥ 0), follower_N, direction, level
@@ -39,7 +39,7 @@ COLUMNS = ("case", "moment_Nm", "follower_N", "direction", "level", "flexion_deg
            "converged", "iterations", "seconds")
 DIRECTIONS = ("flexion", "extension", "left_lateral_bending", "right_lateral_bending", "left_axial_rotation",
               "right_axial_rotation")
-#: Combined loading modes, spec §6 ("commonly used assignment ... unverified; confirm against the paper")
+#: Combined loading modes, Remus et al. 2021; Dreischarf et al. 2014 ("commonly used assignment ... unverified; confirm against the paper")
 COMBINED = (("combined_flexion", "flexion", 7.5, 1175.0), ("combined_extension", "extension", 7.5, 500.0),
             ("combined_lateral_bending", "left_lateral_bending", 7.8, 700.0),
             ("combined_axial_rotation", "left_axial_rotation", 5.5, 720.0))

@@ -1,4 +1,4 @@
-"""Lumbar wrapping body chain (methods §2.2) on hand-computed vertebral poses."""
+"""Lumbar wrapping body chain (Remus et al. 2023, Sect. 2.2) on hand-computed vertebral poses."""
 from __future__ import annotations
 
 import numpy as np

@@ -1,4 +1,5 @@
-"""FE kernel on the real L4/5 disc (NP + AN rings R1..R4 merged by node id, spec §2.1, §4.1, §7).
+"""FE kernel on the real L4/5 disc (NP + AN rings R1..R4 merged by node id as in LSSBase.java l. 1537-1711;
+reference volumes computed from the repository meshes).
 
 Uses the importer's ``load_disc`` (preprocessing.passive.passive_model) for the mesh and node sets.
 """
@@ -11,6 +12,8 @@ from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from preprocessing.passive.passive_model import load_disc
+from preprocessing.passive.passive_model import load_legacy_facet
+from sim.fe import FACET
 from sim.fe import AN
 from sim.fe import NP
 from sim.fe import evaluate
@@ -32,7 +35,7 @@ def model(disc):
 def test_counts_and_volumes(disc, model):
     assert model.n_nodes == 2149 and model.n_elements == 1716
     assert np.count_nonzero(disc.region == 0) == 756
-    # spec §7.1: NP 9783.3 mm^3; AN rings 2584.1 + 2448.4 + 2919.9 + 3317.4 mm^3
+    # computed from the repository meshes: NP 9783.3 mm^3; AN rings 2584.1 + 2448.4 + 2919.9 + 3317.4 mm^3
     assert model.V0[disc.region == 0].sum() * 1e9 == pytest.approx(9783.3, abs=0.06)
     assert model.V0[disc.region == 1].sum() * 1e9 == pytest.approx(2584.1 + 2448.4 + 2919.9 + 3317.4, abs=0.2)
     assert len(disc.free_nodes) == 1535
@@ -102,7 +105,7 @@ def test_disc_compression_newton_and_idp(disc, model):
     assert len(norms) <= 7, norms
     assert np.allclose(x[fixed_nodes[np.isin(fixed_nodes, bottom)]], disc.coords[bottom])
     idp_all = nodal_pressure(model, r, nodes=disc.np_nodes).mean()
-    idp = nodal_pressure(model, r, nodes=disc.np_nodes, elements=disc.region == 0).mean()   # spec §5.4
+    idp = nodal_pressure(model, r, nodes=disc.np_nodes, elements=disc.region == 0).mean()   # LSSBase.java at tag V1.1, IDP and facet-force probes
     assert idp > idp_all > 0
     p_np = -r.pressure[disc.region == 0]
     assert p_np.min() > 0
@@ -115,10 +118,8 @@ def test_disc_compression_newton_and_idp(disc, model):
 
 @pytest.mark.parametrize("level,side", [("L12", "l"), ("L45", "r")])
 def test_legacy_facet_wedge_mesh(vhp_geometry, level, side):
-    """V1.x wedge6 facet cartilage (Neo-Hookean, spec §3.6): prepares in file order, tangent matches
+    """V1.x wedge6 facet cartilage (Neo-Hookean, LSSBase.java l. 1379-1447): prepares in file order, tangent matches
     a directional central difference, rigid motion is force free."""
-    from preprocessing.passive.passive_model import load_legacy_facet
-    from sim.fe import FACET
 
     part, attached = load_legacy_facet(vhp_geometry, level, side)
     m = prepare(part.coords, part.conn, "wedge6", np.zeros(len(part.conn), int), (FACET,),

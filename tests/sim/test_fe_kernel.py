@@ -14,6 +14,8 @@ from scipy.optimize import brentq
 from scipy.spatial.transform import Rotation
 
 from preprocessing.core.errors import LSSInputError
+from sim.fe.elements import HEX8_NODES
+from sim.fe import lumped_mass
 from sim.fe import (AN, FACET, HEX8, NP, WEDGE6, MooneyRivlin, NeoHookean, Yeoh, cauchy_stress, evaluate,
                     nodal_pressure, prepare, write_vtu)
 from sim.fe.meshgen import box_hex8, hex8_to_wedge6
@@ -131,7 +133,6 @@ def test_reference_element(ref):
     assert ref.extrapolation.sum(axis=1) == pytest.approx(np.ones(ref.n_nodes))
     # extrapolation reproduces a linear field exactly at the nodes
     f_gp = ref.gauss_points @ np.array([0.3, -1.2, 0.7]) + 2.0
-    from sim.fe.elements import HEX8_NODES
     xi_nodes = HEX8_NODES if ref.name == "hex8" else np.array(
         [[0, 0, -1], [1, 0, -1], [0, 1, -1], [0, 0, 1], [1, 0, 1], [0, 1, 1]], dtype=float)
     assert ref.extrapolation @ f_gp == pytest.approx(xi_nodes @ np.array([0.3, -1.2, 0.7]) + 2.0)
@@ -493,7 +494,6 @@ def test_blocking_and_threads_do_not_change_results(threads, block):
 
 
 def test_lumped_mass():
-    from sim.fe import lumped_mass
 
     m = _model((NP, AN), shape=(2, 2, 1), distort=0.1)
     for scheme in ("rowsum", "equal"):

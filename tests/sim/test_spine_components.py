@@ -48,7 +48,7 @@ def test_uw_law_regimes_and_continuity():
     e = 0.09 + np.array([-1e-9, 1e-9, -1e-9, 1e-9])
     _, Tc, dTc = law.evaluate(l0 * (1 + e))
     assert abs(Tc[1] - Tc[0]) < 1e-6 and abs(dTc[1] - dTc[0]) * l0 < 1e-5
-    # pre-tension: l0 = L_geo (1 + eps_r) < L_geo -> initial strain +0.031 (spec §3.5)
+    # pre-tension: l0 = L_geo (1 + eps_r) < L_geo -> initial strain +0.031 (MyUWLigamentMaterial.java l. 69-110)
     assert np.isclose(law.strain(np.array([1.0]))[0], 0.03 / 0.97)
 
 
@@ -89,9 +89,9 @@ def test_follower_path_force_fd():
 
 def test_fibre_area_recipe():
     f = np.array([0.65, 0.738, 0.825, 0.913, 1.0])
-    L = np.array([1.57880, 1.69483, 1.79724, 1.91180, 2.03552])        # L4/5, spec §7.3
+    L = np.array([1.57880, 1.69483, 1.79724, 1.91180, 2.03552])        # L4/5, computed from the repository fibre files
     r_ref, A = fibre_areas(11269.8e-9, f, L)
-    assert np.isclose(r_ref * 1e6, 298.48, atol=0.05)                    # spec §3.4 table
+    assert np.isclose(r_ref * 1e6, 298.48, atol=0.05)                    # LSSBase.java l. 509-807, 2537-2656 table
     assert np.allclose(A * 1e6, [0.11825, 0.15244, 0.19050, 0.23330, 0.27989], atol=2e-5)
     assert np.isclose(np.sum(A * L), 0.16 * 11269.8e-9)
 

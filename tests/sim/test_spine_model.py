@@ -51,9 +51,9 @@ def seg(data, sdf_cache):
 
 def test_segment_counts(seg):
     disc = seg.block("disc L45")
-    assert disc.n_free == 1535                                       # spec §4.1 table
+    assert disc.n_free == 1535                                       # LSSBase.java l. 1537-1711 table
     assert disc.solid.n_elements == 1716
-    assert [seg.block(f"facet L45{s}").n_free for s in "lr"] == [44, 44]   # spec §4.3.2
+    assert [seg.block(f"facet L45{s}").n_free for s in "lr"] == [44, 44]   # LSSBase.java l. 1723-1877
     assert seg.n_rigid == 6
     assert len(seg.block("ligaments L45").strands) == 7
     assert sum(s.n for s in seg.block("ligaments L45").strands) == 44
@@ -113,7 +113,7 @@ def seg2(data, sdf_cache):
 
 @pytest.fixture(scope="module")
 def seg_v1(data, sdf_cache):
-    """L4/5 with the legacy V1.x wedge facets (spec §4.3.1) instead of the extruded v2.0 ones."""
+    """L4/5 with the legacy V1.x wedge facets (LSSBase.java at tag V1.1, l. 1720-1790) instead of the extruded v2.0 ones."""
     return build_spine_model(data, _opts(sdf_cache, facet_variant="v1_legacy"))
 
 

@@ -1,14 +1,33 @@
-# Passive hybrid FE-multibody L1-S1 spine (issue 3): ROM, IDP/facet/symmetry checks, benchmark.
-# Package code: sim/bodies/multibody.py, springs.py, contact.py, spine.py, loads.py, solver.py, outputs.py,
-# rom.py, checks.py, benchmark.py (FE kernel: sim/fe). Files, columns and units: docs/passive.md.
+# Passive hybrid FE-multibody L1-S1 spine (Remus et al. 2021): ROM, IDP/facet/symmetry checks, benchmark.
+# Package code: sim/{fe,bodies,forces,model,solver,studies,benchmarks}; stage functions in
+# analysis/stages/passive.py. Files, columns and units: docs/passive.md.
 
 PASSIVE_DIR = "results/passive"
-PASSIVE_CFG = config.get("passive", {}) or {}
+PASSIVE_CFG = config["passive"]          # validated, defaults filled (workflow/schemas/passive.schema.yaml)
+PASSIVE_SDF = f"{PASSIVE_DIR}/sdf_grids"
+
+
+rule passive_sdf_grids:
+    """Signed-distance grids of the articular processes (one .npz per facet, keyed by mesh and grid),
+    read by the model builds of the rules below (~2 min to build, < 1 s to load)."""
+    input:
+        record=REFERENCE_RECORD,
+    output:
+        grids=directory(PASSIVE_SDF),
+    params:
+        cfg=PASSIVE_CFG,
+    log:
+        "logs/passive/passive_sdf_grids.log",
+    conda:
+        "../envs/lss-hybrid.yaml"
+    script:
+        "../scripts/passive_sdf.py"
 
 
 rule passive_rom:
     input:
         record=REFERENCE_RECORD,
+        grids=PASSIVE_SDF,
     output:
         rom=f"{PASSIVE_DIR}/rom.csv",
         curves=f"{PASSIVE_DIR}/rom_moment_rotation.png",
@@ -19,7 +38,7 @@ rule passive_rom:
         cfg=PASSIVE_CFG,
         reference_table="data/passive_rom_reference.csv",
         comparison=f"{PASSIVE_DIR}/rom_comparison.csv",
-    threads: int(PASSIVE_CFG.get("workers", 2))
+    threads: int(PASSIVE_CFG["workers"])
     log:
         "logs/passive/passive_rom.log",
     benchmark:
@@ -33,6 +52,7 @@ rule passive_rom:
 rule passive_idp_checks:
     input:
         record=REFERENCE_RECORD,
+        grids=PASSIVE_SDF,
     output:
         checks=f"{PASSIVE_DIR}/idp_checks.json",
         verification=f"{PASSIVE_DIR}/verification.csv",
@@ -51,6 +71,7 @@ rule passive_idp_checks:
 rule passive_benchmark:
     input:
         record=REFERENCE_RECORD,
+        grids=PASSIVE_SDF,
     output:
         benchmark=f"{PASSIVE_DIR}/benchmark.json",
     params:

@@ -1,7 +1,8 @@
 $schema: "https://json-schema.org/draft/2020-12/schema"
 description: >
-  Section `passive:` of config/config.yaml: the passive hybrid FE-multibody L1-S1 model (issue 3;
-  docs/passive.md). SI units (N, N m, m, Pa).
+  Section `passive:` of config/config.yaml: the passive hybrid FE-multibody L1-S1 model of
+  Remus et al. (2021) (docs/passive.md). SI units (N, N m, m, Pa). The only source of defaults:
+  sim.solver.newton.SolverOptions / sim.model.spine.SpineOptions are built from the validated section.
 type: object
 additionalProperties: false
 properties:
@@ -10,7 +11,7 @@ properties:
     exclusiveMinimum: 0
     maximum: 20
     default: 7.5
-    description: pure-moment magnitude of the ROM cases on L1 (spec §5.2)
+    description: pure-moment magnitude of the ROM cases on L1 (Remus et al. 2021, Sect. 2.4)
   follower_N:
     type: number
     minimum: 0
@@ -20,7 +21,25 @@ properties:
   combined_modes:
     type: boolean
     default: true
-    description: also run the four combined modes of spec §6 (unverified assignment)
+    description: also run the four combined modes of Dreischarf et al. (2014, J Biomech 47:1757-1766)
+  cases:
+    type: array
+    minItems: 1
+    uniqueItems: true
+    items:
+      enum: [pure_flexion, pure_extension, pure_left_lateral_bending, pure_right_lateral_bending,
+             pure_left_axial_rotation, pure_right_axial_rotation, FL_flexion, FL_extension,
+             FL_left_lateral_bending, FL_right_lateral_bending, FL_left_axial_rotation,
+             FL_right_axial_rotation, combined_flexion, combined_extension, combined_lateral_bending,
+             combined_axial_rotation]
+    default: [pure_flexion, pure_extension, pure_left_lateral_bending, pure_right_lateral_bending,
+              pure_left_axial_rotation, pure_right_axial_rotation, FL_flexion, FL_extension,
+              FL_left_lateral_bending, FL_right_lateral_bending, FL_left_axial_rotation,
+              FL_right_axial_rotation, combined_flexion, combined_extension, combined_lateral_bending,
+              combined_axial_rotation]
+    description: >
+      ROM cases to run (names as in rom.csv; default all 16). A short configuration can run one
+      case, e.g. [FL_flexion]. Combined cases need combined_modes = true.
   output_steps:
     type: integer
     minimum: 1
@@ -65,7 +84,9 @@ properties:
   facet_variant:
     enum: [v2_extruded, v1_legacy]
     default: v2_extruded
-    description: v2.0 extruded OBJ facets (spec §4.3.2) or the V1.x wedge meshes (§4.3.1)
+    description: >
+      extruded OBJ facets of the model repository's v2.0 (LSSBase.java, commit 3ba97fa) or the
+      V1.x wedge meshes (.node/.elem files of tag V1.1)
   sdf_spacing_m:
     type: number
     minimum: 0.05e-3
@@ -80,9 +101,6 @@ properties:
     description: >
       the signed-distance grid covers the facet's contact nodes plus this margin (in the lower
       vertebra's frame); beyond it the field is continued linearly
-  sdf_cache_dir:
-    type: string
-    default: results/passive/sdf_cache
   compression_force_N:
     type: number
     exclusiveMinimum: 0

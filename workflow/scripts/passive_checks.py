@@ -8,5 +8,5 @@ import _logging  # noqa: E402
 from analysis.stages.passive import run_checks_stage  # noqa: E402
 
 log = _logging.setup(snakemake)  # noqa: F821
-run_checks_stage(snakemake.input.record, dict(snakemake.params.cfg), snakemake.output.checks,  # noqa: F821
-                 snakemake.output.verification)  # noqa: F821
+run_checks_stage(snakemake.input.record, snakemake.input.grids, dict(snakemake.params.cfg),  # noqa: F821
+                 snakemake.output.checks, snakemake.output.verification)  # noqa: F821
