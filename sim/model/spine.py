@@ -62,7 +62,7 @@ class SpineOptions:
     contact_stiffness_Pa_per_m: float = 1.0e11    # penalty per contact area [N/m³]
     sdf_spacing_m: float = 0.25e-3
     sdf_margin_m: float = 5.0e-3
-    sdf_cache_dir: str | None = None
+    sdf_cache_dir: str | None = None              # directory of precomputed SDF grids (rule passive_sdf_grids)
     fibres: bool = True
     ligaments: bool = True
     facets: bool = True

@@ -141,9 +141,9 @@ def verification_table(res: dict):
             c["converged"] and 1.2 <= r <= 1.8, "Nachemson 1960; Brinckmann & Grootenboer 1991")
         if "ratio_with_mean_section_area" in c:
             add("IDP/(F/A), A = disc volume / height (not the criterion's A)",
-                c["ratio_with_mean_section_area"], "-", "", None, "this model")
-        add("IDP, isolated L4/5, 1000 N axial", c["idp_MPa"], "MPa", "", None, "this model")
-        add("axial displacement, isolated L4/5, 1000 N", c["axial_displacement_mm"], "mm", "", None, "this model")
+                c["ratio_with_mean_section_area"], "-", "", None, VERIFY)
+        add("IDP, isolated L4/5, 1000 N axial", c["idp_MPa"], "MPa", "", None, VERIFY)
+        add("axial displacement, isolated L4/5, 1000 N", c["axial_displacement_mm"], "mm", "", None, VERIFY)
     s = res.get("segment_L45_moments")
     if s:
         cases = s["cases"]
@@ -164,5 +164,5 @@ def verification_table(res: dict):
     f = res.get("follower_500N")
     if f:
         add(f"IDP L4/5, full model, {f['follower_N']:g} N follower load", f["idp_MPa"].get("L45", float("nan")),
-            "MPa", "", None if f["converged"] else False, "this model")
+            "MPa", "", None if f["converged"] else False, VERIFY)
     return pd.DataFrame(rows, columns=["check", "value", "unit", "criterion", "status", "source"])

@@ -39,7 +39,10 @@ COLUMNS = ("case", "moment_Nm", "follower_N", "direction", "level", "flexion_deg
            "converged", "iterations", "seconds")
 DIRECTIONS = ("flexion", "extension", "left_lateral_bending", "right_lateral_bending", "left_axial_rotation",
               "right_axial_rotation")
-#: Combined loading modes, Remus et al. 2021; Dreischarf et al. 2014 ("commonly used assignment ... unverified; confirm against the paper")
+#: Combined loading modes (moment on L1 + follower load): the moment and force ranges of the model
+#: repository's README (5.5-7.8 N m, 500-1175 N), in the assignment commonly used for the four combined
+#: modes of Dreischarf et al. (2014, J Biomech 47:1757-1766); the per-mode assignment is not confirmed
+#: against Remus et al. (2021)
 COMBINED = (("combined_flexion", "flexion", 7.5, 1175.0), ("combined_extension", "extension", 7.5, 500.0),
             ("combined_lateral_bending", "left_lateral_bending", 7.8, 700.0),
             ("combined_axial_rotation", "left_axial_rotation", 5.5, 720.0))

@@ -30,6 +30,8 @@ def test_verification_table_statuses_follow_the_criteria():
     assert (t2.loc[[i for i in t2.index if "facet" in i or "symmetry" in i], "status"] == "FAIL").all()
     t3 = verification_table(_record(converged=False))
     assert "L4/5 flexion 7.5 N m converged" in t3.check.tolist()
+    # every row names its source: literature or this model's own verification
+    assert t.source.str.contains("Nachemson|this model's verification").all()
 
 
 def test_rom_plots_from_a_table_with_and_without_follower_load(tmp_path):

@@ -10,12 +10,11 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from preprocessing.passive.passive_model import load_passive_spine
 from sim.bodies import multibody as mbm
 from sim.bodies.multibody import kinematics, skew
 from sim.forces.elements import Context, ElementResult, StepInputs
 from sim.forces.loads import LoadCase, moment_in_load_frame
-from sim.model.spine import SpineModel, SpineOptions, build_spine_model
+from sim.model.spine import SpineModel, SpineOptions
 from sim.solver import newton as solver
 
 RNG = np.random.default_rng(11)
@@ -99,13 +98,6 @@ def test_backward_euler_oscillator_decays_by_the_analytic_factor():
     assert amplitude(st) == pytest.approx(expected, rel=1e-9)
     assert st.time == pytest.approx(n * h)
     assert np.abs(st.V[[0, 1, 3, 4, 5]]).max() < 1e-12          # the other directions stay at rest
-
-
-@pytest.fixture(scope="module")
-def seg(vhp_geometry, tmp_path_factory):
-    data = load_passive_spine(vhp_geometry)
-    return build_spine_model(data, SpineOptions(levels=("L45",), dynamic=("L4",), follower=False, sdf_spacing_m=0.5e-3,
-                                                sdf_cache_dir=str(tmp_path_factory.mktemp("sdf"))))
 
 
 def _push_facets(model, st, depth=0.1e-3):

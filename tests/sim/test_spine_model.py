@@ -15,7 +15,6 @@ import pinocchio as pin
 import pytest
 
 from preprocessing.core.errors import LSSInputError
-from preprocessing.passive.passive_model import load_passive_spine
 from sim import fe
 from sim.bodies.multibody import kinematics
 from sim.forces.elements import Context, StepInputs
@@ -28,25 +27,11 @@ from sim.studies.rom import COLUMNS, RomCase, compare, run_case
 RNG = np.random.default_rng(7)
 
 
-@pytest.fixture(scope="module")
-def data(vhp_geometry):
-    return load_passive_spine(vhp_geometry)
-
-
-@pytest.fixture(scope="module")
-def sdf_cache(tmp_path_factory):
-    return str(tmp_path_factory.mktemp("sdf"))
-
-
 def _opts(cache, **kw):
+    """The options of the ``seg`` fixture (tests/sim/conftest.py) with changes."""
     base = dict(levels=("L45",), dynamic=("L4",), follower=False, sdf_spacing_m=0.5e-3, sdf_cache_dir=cache)
     base.update(kw)
     return SpineOptions(**base)
-
-
-@pytest.fixture(scope="module")
-def seg(data, sdf_cache):
-    return build_spine_model(data, _opts(sdf_cache))
 
 
 def test_segment_counts(seg):
