@@ -218,7 +218,7 @@ def test_implicit_step_that_does_not_converge_does_not_advance(seg):
     ws = solver.new_workspace(seg)
     st, _ = solver.reference_state(seg, ws)
     q0 = st.q.copy()
-    load = LoadCase(moment_Nm=moment_in_load_frame(seg, 7.5, "flexion", body="L4"), moment_body="L4")
+    load = LoadCase(moment_Nm=moment_in_load_frame(seg, 2.0, "flexion", body="L4"), moment_body="L4")
     with pytest.raises(solver.StepFailed):
         solver.implicit_step(seg, ws, st, load, StepInputs(1.0, h=0.5), max_iterations=1, max_cutbacks=1)
     assert np.array_equal(st.q, q0) and st.time == 0.0 and np.abs(st.V).max() == 0.0
