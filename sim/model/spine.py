@@ -158,8 +158,12 @@ def _lumped(n, conn, vol, rho):
     return m
 
 
-def _finish_block(mb: Multibody, name, kind, level, X0, body, free, n_fe, solid, strands, contact, mass,
+def make_block(mb: Multibody, name, kind, level, X0, body, free, n_fe, solid, strands, contact, mass,
                   damping, beta, info, gravity: bool = True, strand_element=StrandElement):
+    """A frozen block of points: free points (FE nodes, unknowns) and points attached to table bodies
+    (body-frame coordinates from the reference positions), with its point force elements (solid,
+    strands as ``strand_element``, nodal gravity, contact). ``bodies``: the carriers with unknowns
+    the block touches (its rigid slots)."""
     body = np.asarray(body, np.int64)
     local = np.zeros_like(X0)
     att = np.flatnonzero(body >= 0)
@@ -290,7 +294,7 @@ def build_spine_model(data, options: SpineOptions = SpineOptions()) -> SpineMode
         damp[:N] = damping
         c, n, area = _disc_plane(d)
         disc_area[lv], disc_normal[lv], disc_centre[lv] = area, n, c
-        blocks.append(_finish_block(mb, f"disc {lv}", "disc", lv, X0, body, np.flatnonzero(body < 0), N, solid,
+        blocks.append(make_block(mb, f"disc {lv}", "disc", lv, X0, body, np.flatnonzero(body < 0), N, solid,
                                     strands, None, mass, damp, 0.0,
                                     {"np_nodes": np.asarray(d.np_nodes), "upper": d.upper, "lower": d.lower,
                                      "top_nodes": np.asarray(d.top_nodes), "bottom_nodes": np.asarray(d.bottom_nodes)},
@@ -314,7 +318,7 @@ def build_spine_model(data, options: SpineOptions = SpineOptions()) -> SpineMode
             cs = ContactSpec(fm.free.copy(), lo, grid, options.contact_stiffness_Pa_per_m * fm.contact_area)
             vol = np.asarray(solid.V0)
             mass = _lumped(len(fm.coords), fm.conn, vol, FACET_DENSITY)
-            blocks.append(_finish_block(mb, f"facet {fj.level}{fj.side}", "facet", fj.level, fm.coords, body,
+            blocks.append(make_block(mb, f"facet {fj.level}{fj.side}", "facet", fj.level, fm.coords, body,
                                         fm.free, len(fm.coords), solid, (), cs, mass, np.zeros(len(fm.coords)), 0.1,
                                         {"upper": fj.upper, "lower": fj.lower, "side": fj.side, "variant": fm.variant},
                                         gravity=G))
@@ -334,7 +338,7 @@ def build_spine_model(data, options: SpineOptions = SpineOptions()) -> SpineMode
                 L_geo = np.linalg.norm(lg.p_upper - lg.p_lower, axis=1)
                 strands.append(StrandSet(lg.name, idx, UWLaw.from_geometry(L_geo, lg.eps_r, lg.eps_t, lg.k_N)))
             X0 = np.vstack(P)
-            blocks.append(_finish_block(mb, f"ligaments {lv}", "ligaments", lv, X0, np.concatenate(body), [], 0, None,
+            blocks.append(make_block(mb, f"ligaments {lv}", "ligaments", lv, X0, np.concatenate(body), [], 0, None,
                                         strands, None, np.zeros(npts), np.zeros(npts), 0.0, {}, gravity=G))
     if options.follower:
         verts = verts_fl
@@ -347,7 +351,7 @@ def build_spine_model(data, options: SpineOptions = SpineOptions()) -> SpineMode
         m = len(verts)
         idx = np.array([np.arange(m), np.arange(m, 2 * m)], np.int64)
         X0 = np.array(pts)
-        blocks.append(_finish_block(mb, "follower", "follower", None, X0, np.array(body), [], 0, None,
+        blocks.append(make_block(mb, "follower", "follower", None, X0, np.array(body), [], 0, None,
                                     (StrandSet("FL", idx, ConstantTension(np.array([0.5, 0.5]))),), None,
                                     np.zeros(2 * m), np.zeros(2 * m), 0.0, {"vertebrae": tuple(verts)}, gravity=G,
                                     strand_element=FollowerPath))

@@ -13,8 +13,9 @@ import pytest
 from sim.bodies import multibody as mbm
 from sim.bodies.multibody import kinematics, skew
 from sim.forces.elements import Context, ElementResult, StepInputs
-from sim.forces.loads import LoadCase, moment_in_load_frame
-from sim.model.spine import SpineModel, SpineOptions
+from sim.forces.loads import BodyGravity, LoadCase, moment_in_load_frame
+from sim.forces.springs import StrandSet, UWLaw
+from sim.model.spine import SpineModel, SpineOptions, make_block
 from sim.solver import newton as solver
 
 RNG = np.random.default_rng(11)
@@ -190,3 +191,55 @@ def test_excitation_response_matches_finite_differences_of_implicit_steps(seg):
     dr = solver.solve_rigid(ws.factors, Rr)
     dr2, _ = solver.solve_condensed(model, ws, ws.factors, Rr, [np.zeros((3 * b.n_free, 3)) for b in model.blocks])
     assert np.allclose(dr, dr2, rtol=0, atol=1e-12 * np.abs(dr).max())
+
+
+def test_points_on_a_welded_body_act_on_its_carrier_with_an_exact_tangent():
+    """Strands from a fixed ground to points on a dynamic body B and on a body W welded to B (e.g.
+    a thorax on L1): W contributes no unknowns, its strand forces and its weight act on B's
+    unknowns about B's origin, and the assembled tangent matches finite differences."""
+    B = mbm.Body("B", "dynamic", np.array([0.0, 0.0, 0.1]), mass=0.5, com_ref=np.array([0.01, 0.0, 0.1]),
+                 inertia=np.diag([1e-3, 2e-3, 3e-3]), damping=(0.2, 0.1))
+    W = mbm.Body("W", "welded", np.array([0.02, 0.0, 0.25]), mass=2.0, com_ref=np.array([0.03, 0.01, 0.3]),
+                 inertia=np.diag([0.02, 0.02, 0.01]), parent="B")
+    G = mbm.Body("G", "fixed", np.zeros(3))
+    mb = mbm.build_multibody([B, W, G])
+    assert mb.n_bodies == 1
+    pts = np.array([[0.03, 0.02, 0.12], [0.0, 0.03, 0.0], [0.05, -0.02, 0.28], [0.06, -0.03, 0.0],
+                    [-0.04, 0.01, 0.27], [-0.05, 0.0, 0.0]])
+    body = np.array([0, 2, 1, 2, 1, 2])
+    idx = np.array([[0, 1], [2, 3], [4, 5]])
+    L = np.linalg.norm(pts[idx[:, 0]] - pts[idx[:, 1]], axis=1)
+    law = UWLaw.from_geometry(L, -0.05, 0.03, 400.0)                      # pre-tensioned: l0 < L
+    blk = make_block(mb, "strands", "ligaments", None, pts, body, [], 0, None, (StrandSet("S", idx, law),), None,
+                        np.zeros(6), np.zeros(6), 0.0, {})
+    assert blk.bodies == (0,) and blk.n_rigid == 6                     # only B carries unknowns
+    model = SpineModel(mb, (blk,), (BodyGravity(),), SpineOptions(), {}, {}, {}, {})
+    ws = solver.new_workspace(model)
+    st = solver.initial_state(model)
+    kin = kinematics(mb, ws.data, st.q)
+    st = st.replace(q=solver.apply_increment(mb, kin, np.r_[1e-3, -2e-3, 1e-3, 0.05, -0.03, 0.02]))
+    asm = solver.assemble(model, ws, st, LoadCase(), StepInputs())
+    kin = asm.kin
+    ev = asm.blocks[0]
+    # wrench about B's origin: strand forces on the B and W points + both weights at their COMs
+    iB, iW = mb.body_index("B"), mb.body_index("W")
+    X = ev.X
+    f = ev.f
+    Wexp = np.zeros(6)
+    for p in (0, 2, 4):
+        Wexp[:3] += f[p]
+        Wexp[3:] += np.cross(X[p] - kin.p_WB[iB], f[p])
+    for b, body_ in ((iB, B), (iW, W)):
+        c = kin.p_WB[b] + kin.R_WB[b] @ (body_.com_ref - body_.origin_ref)
+        Wexp[:3] += body_.mass * mbm.GRAVITY
+        Wexp[3:] += np.cross(c - kin.p_WB[iB], body_.mass * mbm.GRAVITY)
+    assert np.allclose(asm.R_r, Wexp, atol=1e-12 * np.abs(Wexp).max())
+    assert np.abs(f[[2, 4]]).max() > 1.0                                # the welded strands are taut
+    dr = RNG.standard_normal(6) * np.r_[1e-3, 1e-3, 1e-3, 0.05, 0.05, 0.05]
+    Kr, _ = solver.tangent_product(model, asm, dr, [np.zeros((0, 3))])
+    h = 1e-7
+    Rp = solver.assemble(model, ws, solver.apply(model, st, kin, dr, [np.zeros((0, 3))], h), LoadCase(),
+                         StepInputs(), tangent=False).R_r
+    Rm = solver.assemble(model, ws, solver.apply(model, st, kin, dr, [np.zeros((0, 3))], -h), LoadCase(),
+                         StepInputs(), tangent=False).R_r
+    assert np.abs(-(Rp - Rm) / (2 * h) - Kr).max() < 1e-6 * np.abs(Kr).max()

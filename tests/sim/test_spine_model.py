@@ -25,6 +25,9 @@ from sim.studies.checks import compression_check, segment_moment_checks
 from sim.studies.rom import COLUMNS, RomCase, compare, run_case
 
 RNG = np.random.default_rng(7)
+#: three initial load steps: with two, right axial rotation of the isolated L4/5 at 7.5 N m reaches a
+#: second, asymmetric equilibrium (−3.14° instead of −2.59°; the facet contact path matters)
+OPTS_3_STEPS = solver.SolverOptions(load_steps=3)
 
 
 def _opts(cache, **kw):
@@ -296,7 +299,7 @@ def test_newton_converges_quadratically(seg):
                    "(IDP 0.69 MPa, A = 1631 mm², 1000 N on isolated L4/5) vs 1.2-1.8 in vitro; strict, so it "
                    "alerts when the model changes")
 def test_idp_ratio_under_1000N_compression(data, sdf_cache):
-    out = compression_check(data, _opts(sdf_cache, sdf_spacing_m=0.25e-3), solver.SolverOptions())
+    out = compression_check(data, _opts(sdf_cache, sdf_spacing_m=0.25e-3), OPTS_3_STEPS)
     print("compression check:", {k: v for k, v in out.items() if "history" not in k})
     if not out["converged"]:                   # a real failure, not the expected one (raises=AssertionError)
         pytest.fail(f"compression check did not converge: {out['history'][-1]}")
@@ -305,7 +308,7 @@ def test_idp_ratio_under_1000N_compression(data, sdf_cache):
 
 @pytest.mark.slow
 def test_facet_forces_flexion_extension_and_symmetry(data, sdf_cache):
-    out = segment_moment_checks(data, _opts(sdf_cache, sdf_spacing_m=0.25e-3), solver.SolverOptions())
+    out = segment_moment_checks(data, _opts(sdf_cache, sdf_spacing_m=0.25e-3), OPTS_3_STEPS)
     c = out["cases"]
     print({k: (v["rotation_deg"], v["facet_force_N"]) for k, v in c.items()}, out["symmetry"])
     assert all(v["converged"] for v in c.values())
