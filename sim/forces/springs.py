@@ -2,22 +2,22 @@
 
 A *strand set* is ``ns`` polylines with the same number of points, given as indices into a point
 array X (np, 3). Its length is l = Σ |X[p_{j+1}] − X[p_j]|, one scalar tension T(l) acts along every
-segment, so a point P_j receives f_j = T (u_j − u_{j−1}) (u: unit segment vectors; spec §3.4). A
+segment, so a point P_j receives f_j = T (u_j − u_{j−1}) (u: unit segment vectors; LSSBase.java l. 509-807, 2537-2656). A
 two-point spring is a strand of 2 points.
 
 Energy, force and tangent are consistent: f = −∂E/∂X and K = −∂f/∂X = T'(l) g gᵀ + T Σ_seg
 (I − u uᵀ)/ℓ ⊗ [[1, −1], [−1, 1]] with g = ∂l/∂X. The rate (damping) terms of the ArtiSynth
 materials (d_s = 0.001 N, c_n = 0.003) are not part of the static laws; they are negligible.
 
-Laws (all with exact derivatives, unlike the Java Jacobians, spec §8.5):
+Laws (all with exact derivatives, unlike the Java Jacobians, MyUWLigamentMaterial.java / LookUpTableMaterial.java):
 
-* :class:`UWLaw` — ``MyUWLigamentMaterial`` with pre-tension (spec §3.5): l0 = L_geo (1 + eps_r),
+* :class:`UWLaw` — ``MyUWLigamentMaterial`` with pre-tension (MyUWLigamentMaterial.java l. 69-110): l0 = L_geo (1 + eps_r),
   ε = (l − l0)/l0, T = k ε²/(2 eps_t) for 0 < ε < eps_t, T = k (ε − eps_t/2) beyond, 0 if ε ≤ 0;
   k is per spring/strand [N].
-* :class:`TableLaw` — LookUpTableMaterial of the collagen fibres (spec §3.4): T = A σ(ε) for ε > 0,
+* :class:`TableLaw` — LookUpTableMaterial of the collagen fibres (LSSBase.java l. 509-807, 2537-2656): T = A σ(ε) for ε > 0,
   σ piecewise linear in the table (main / dorsal / lateral), l0 = initial length (no pre-strain).
 * :class:`ConstantTension` — the follower-load muscles (SimpleAxialMuscle with zero stiffness and
-  damping, spec §5.2): T = const (ramped), energy T·l, so the path force has a potential.
+  damping, LSSBase.java l. 1000-1068, 1285-1373): T = const (ramped), energy T·l, so the path force has a potential.
 """
 from __future__ import annotations
 
@@ -25,6 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
+
+from sim.forces.elements import Context, ElementResult
 
 
 # ----------------------------------------------------------------------------------------- laws
@@ -97,11 +99,11 @@ class TableLaw:
 
 @dataclass(frozen=True)
 class ConstantTension:
-    tension: np.ndarray            # (ns,) [N] at ramp factor 1
+    tension: np.ndarray            # (ns,) [N] per unit gain (the element scales it)
 
-    def evaluate(self, l: np.ndarray, scale: float = 1.0):
-        T = scale * np.broadcast_to(self.tension, l.shape)
-        return T * l, T.copy(), np.zeros_like(l)
+    def evaluate(self, l: np.ndarray):
+        T = np.broadcast_to(self.tension, l.shape).astype(float)
+        return T * l, T, np.zeros_like(l)
 
 
 # -------------------------------------------------------------------------------- strand sets
@@ -133,7 +135,8 @@ def lengths(X: np.ndarray, index: np.ndarray) -> np.ndarray:
 
 
 def evaluate_strands(s: StrandSet, X: np.ndarray, tangent: bool = True, scale: float = 1.0) -> StrandResult:
-    """Energy, point forces and tangent of one strand set on points X (np, 3)."""
+    """Energy, point forces and tangent of one strand set on points X (np, 3); ``scale`` is a force
+    gain on the law (energy, tension and its derivative are multiplied by it)."""
     idx = s.index
     ns, m = idx.shape
     npts = X.shape[0]
@@ -143,10 +146,9 @@ def evaluate_strands(s: StrandSet, X: np.ndarray, tangent: bool = True, scale: f
     u = seg / ell_safe[..., None]
     u[ell <= 0] = 0.0
     l = ell.sum(axis=1)
-    if isinstance(s.law, ConstantTension):
-        W, T, dT = s.law.evaluate(l, scale)
-    else:
-        W, T, dT = s.law.evaluate(l)
+    W, T, dT = s.law.evaluate(l)
+    if scale != 1.0:
+        W, T, dT = scale * W, scale * T, scale * dT
     # g = ∂l/∂P_j = u_{j-1} − u_j
     g = np.zeros((ns, m, 3))
     g[:, 1:] += u
@@ -179,12 +181,12 @@ def evaluate_strands(s: StrandSet, X: np.ndarray, tangent: bool = True, scale: f
 
 
 # ------------------------------------------------------------------------- collagen fibres
-RADIAL_FRACTIONS = {"R1I": 0.65, "R1A": 0.738, "R2A": 0.825, "R3A": 0.913, "R4A": 1.0}   # spec §3.4
-FIBRE_VOLUME_FRACTION = 0.16                                                         # spec §3.4
+RADIAL_FRACTIONS = {"R1I": 0.65, "R1A": 0.738, "R2A": 0.825, "R3A": 0.913, "R4A": 1.0}   # LSSBase.java l. 509-807, 2537-2656
+FIBRE_VOLUME_FRACTION = 0.16                                                         # LSSBase.java l. 509-807, 2537-2656
 
 
 def fibre_areas(volume_an_m3: float, fractions: np.ndarray, total_lengths_m: np.ndarray) -> tuple[float, np.ndarray]:
-    """r_ref = sqrt(0.16 V_AN / (π Σ f_i² L_i)); A_i = π (f_i r_ref)² (spec §3.4). Returns (r_ref, A_i)."""
+    """r_ref = sqrt(0.16 V_AN / (π Σ f_i² L_i)); A_i = π (f_i r_ref)² (LSSBase.java l. 509-807, 2537-2656). Returns (r_ref, A_i)."""
     f = np.asarray(fractions, float)
     L = np.asarray(total_lengths_m, float)
     r_ref = np.sqrt(FIBRE_VOLUME_FRACTION * volume_an_m3 / (np.pi * np.sum(f ** 2 * L)))
@@ -193,3 +195,42 @@ def fibre_areas(volume_an_m3: float, fractions: np.ndarray, total_lengths_m: np.
 
 def strand_energy(s: StrandSet, X: np.ndarray, scale: float = 1.0) -> float:
     return evaluate_strands(s, X, tangent=False, scale=scale).energy
+
+
+# ------------------------------------------------------------------------------ force elements
+@dataclass(frozen=True, eq=False)
+class StrandElement:
+    """Passive strands of a block (ligaments, annulus fibres): the law alone sets the tension."""
+
+    strands: StrandSet
+
+    @property
+    def name(self) -> str:
+        return self.strands.name
+
+    def evaluate(self, ctx: Context, X: np.ndarray, tangent: bool = True) -> ElementResult:
+        r = evaluate_strands(self.strands, X, tangent=tangent)
+        return ElementResult(energy=r.energy, f=r.f, K=r.K, detail=r)
+
+
+@dataclass(frozen=True, eq=False)
+class FollowerPath:
+    """Follower-load paths (constant-tension strands through body-fixed particles; Remus et al.
+    2021, Sect. 2.4: two SimpleAxialMuscles without stiffness or damping). The gain is the load
+    case's follower force F_FL, ramped by the load factor λ unless ``load.follower_ramped`` is
+    False (then held at F_FL); d/dλ of the forces is reported as input "load_factor"."""
+
+    strands: StrandSet
+
+    @property
+    def name(self) -> str:
+        return self.strands.name
+
+    def evaluate(self, ctx: Context, X: np.ndarray, tangent: bool = True) -> ElementResult:
+        F = float(ctx.load.follower_N)
+        ramped = bool(ctx.load.follower_ramped)
+        lam = float(ctx.inputs.load_factor)
+        r = evaluate_strands(self.strands, X, tangent=tangent, scale=(lam if ramped else 1.0) * F)
+        unit = evaluate_strands(self.strands, X, tangent=False, scale=F).f if ramped else np.zeros_like(X)
+        return ElementResult(energy=r.energy, f=r.f, K=r.K, d_inputs={"load_factor": (unit[..., None], None)},
+                             detail=r)

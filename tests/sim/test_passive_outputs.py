@@ -5,7 +5,8 @@ import numpy as np
 import pandas as pd
 
 from sim.studies.checks import verification_table
-from sim.studies.rom import COLUMNS, plot_rom
+from analysis.figures.passive import plot_rom
+from sim.studies.rom import COLUMNS
 
 
 def _record(ratio=1.13, fl=0.0, ex=62.6, sym=3e-5, converged=True):
@@ -29,6 +30,8 @@ def test_verification_table_statuses_follow_the_criteria():
     assert (t2.loc[[i for i in t2.index if "facet" in i or "symmetry" in i], "status"] == "FAIL").all()
     t3 = verification_table(_record(converged=False))
     assert "L4/5 flexion 7.5 N m converged" in t3.check.tolist()
+    # every row names its source: literature or this model's own verification
+    assert t.source.str.contains("Nachemson|this model's verification").all()
 
 
 def test_rom_plots_from_a_table_with_and_without_follower_load(tmp_path):

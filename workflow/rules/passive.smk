@@ -1,29 +1,59 @@
-# Passive hybrid FE-multibody L1-S1 spine (issue 3): ROM, IDP/facet/symmetry checks, benchmark.
-# Package code: sim/bodies/multibody.py, springs.py, contact.py, spine.py, loads.py, solver.py, outputs.py,
-# rom.py, checks.py, benchmark.py (FE kernel: sim/fe). Files, columns and units: docs/passive.md.
+# Passive hybrid FE-multibody L1-S1 spine (Remus et al. 2021): ROM, IDP/facet/symmetry checks, benchmark.
+# Package code: sim/{fe,bodies,forces,model,solver,studies,benchmarks}; stage functions in
+# analysis/stages/passive.py. Files, columns and units: docs/passive.md.
 
 PASSIVE_DIR = "results/passive"
-PASSIVE_CFG = config.get("passive", {}) or {}
+PASSIVE_CFG = config["passive"]          # validated, defaults filled (workflow/schemas/passive.schema.yaml)
+PASSIVE_SDF = f"{PASSIVE_DIR}/sdf_grids"
+# Optional user table in the rom.csv layout: when it exists it is an input of passive_rom, and the
+# comparison rom_comparison.csv becomes one of its outputs.
+PASSIVE_REFERENCE = project_path("data/passive_rom_reference.csv")
+PASSIVE_HAS_REFERENCE = Path(PASSIVE_REFERENCE).is_file()
+
+
+rule passive_sdf_grids:
+    """Signed-distance grids of the articular processes (one .npz per facet, keyed by mesh and grid),
+    read by the model builds of the rules below (~2 min to build, < 1 s to load)."""
+    input:
+        record=REFERENCE_RECORD,
+    output:
+        grids=directory(PASSIVE_SDF),
+    params:
+        cfg=PASSIVE_CFG,
+    log:
+        "logs/passive/passive_sdf_grids.log",
+    benchmark:
+        "benchmarks/passive_sdf_grids.tsv"
+    resources:
+        mem_mb=1500,
+    conda:
+        "../envs/lss-hybrid.yaml"
+    script:
+        "../scripts/passive_sdf.py"
 
 
 rule passive_rom:
     input:
         record=REFERENCE_RECORD,
+        grids=PASSIVE_SDF,
+        reference_table=[PASSIVE_REFERENCE] if PASSIVE_HAS_REFERENCE else [],
     output:
         rom=f"{PASSIVE_DIR}/rom.csv",
         curves=f"{PASSIVE_DIR}/rom_moment_rotation.png",
         levels=f"{PASSIVE_DIR}/rom_levels.png",
         summary=f"{PASSIVE_DIR}/rom_summary.json",
         vtu=directory(f"{PASSIVE_DIR}/vtu_flexion_FL"),
+        comparison=[f"{PASSIVE_DIR}/rom_comparison.csv"] if PASSIVE_HAS_REFERENCE else [],
     params:
         cfg=PASSIVE_CFG,
-        reference_table="data/passive_rom_reference.csv",
-        comparison=f"{PASSIVE_DIR}/rom_comparison.csv",
-    threads: int(PASSIVE_CFG.get("workers", 2))
+    threads: int(PASSIVE_CFG["workers"])
     log:
         "logs/passive/passive_rom.log",
     benchmark:
         "benchmarks/passive_rom.tsv"
+    resources:
+        # measured: 1.7 GB PSS for the stage process and two case workers
+        mem_mb=1000 + 900 * int(PASSIVE_CFG["workers"]),
     conda:
         "../envs/lss-hybrid.yaml"
     script:
@@ -33,6 +63,7 @@ rule passive_rom:
 rule passive_idp_checks:
     input:
         record=REFERENCE_RECORD,
+        grids=PASSIVE_SDF,
     output:
         checks=f"{PASSIVE_DIR}/idp_checks.json",
         verification=f"{PASSIVE_DIR}/verification.csv",
@@ -42,6 +73,8 @@ rule passive_idp_checks:
         "logs/passive/passive_idp_checks.log",
     benchmark:
         "benchmarks/passive_idp_checks.tsv"
+    resources:
+        mem_mb=2500,
     conda:
         "../envs/lss-hybrid.yaml"
     script:
@@ -51,6 +84,7 @@ rule passive_idp_checks:
 rule passive_benchmark:
     input:
         record=REFERENCE_RECORD,
+        grids=PASSIVE_SDF,
     output:
         benchmark=f"{PASSIVE_DIR}/benchmark.json",
     params:
@@ -59,6 +93,10 @@ rule passive_benchmark:
     threads: workflow.cores
     log:
         "logs/passive/passive_benchmark.log",
+    benchmark:
+        "benchmarks/passive_benchmark.tsv"
+    resources:
+        mem_mb=3000,
     conda:
         "../envs/lss-hybrid.yaml"
     script:
