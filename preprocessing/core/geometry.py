@@ -43,10 +43,17 @@ def elementary_rotation(axis: str, angle_rad) -> np.ndarray:
         raise ValueError(f"bad rotation axis {axis!r} (expected X, Y or Z)") from None
 
 
+def freeze(*arrays) -> None:
+    """Make the given arrays (None skipped) read-only in place, without copying."""
+    for a in arrays:
+        if a is not None:
+            a.setflags(write=False)
+
+
 def read_only(a, dtype=float) -> np.ndarray:
     """A new array copy of ``a`` that cannot be written (for frozen dataclasses)."""
     out = np.array(a, dtype=dtype)
-    out.setflags(write=False)
+    freeze(out)
     return out
 
 

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from preprocessing.core.elements import REFERENCE_ELEMENTS, REFERENCE_NODES, REFERENCE_SHAPES, ReferenceElement
 from preprocessing.core.errors import (MAX_COORDINATE_M, LSSInputError, check_coordinates, check_last_line_complete,
                                        parse_floats, parse_ints, read_lines)
 
@@ -286,78 +287,26 @@ def read_fe_part(node_path: str | Path, elem_path: str | Path, name: str | None 
 # ----------------------------------------------------------------------------------------------
 # geometry of hex8 / wedge6
 # ----------------------------------------------------------------------------------------------
-_HEX_XI = np.array([[-1, -1, -1], [1, -1, -1], [1, 1, -1], [-1, 1, -1],
-                    [-1, -1, 1], [1, -1, 1], [1, 1, 1], [-1, 1, 1]], dtype=float)
-
-
-def _hex_dN(pts: np.ndarray) -> np.ndarray:
-    """dN_a/dxi_k at natural points (g,3) -> (g, 8, 3) for the trilinear hex."""
-    s = _HEX_XI[None, :, :]                     # (1,8,3)
-    p = pts[:, None, :]                         # (g,1,3)
-    f = 1.0 + s * p                             # (g,8,3)
-    d = np.empty((len(pts), 8, 3))
-    d[..., 0] = s[..., 0] * f[..., 1] * f[..., 2] / 8.0
-    d[..., 1] = s[..., 1] * f[..., 0] * f[..., 2] / 8.0
-    d[..., 2] = s[..., 2] * f[..., 0] * f[..., 1] / 8.0
-    return d
-
-
-_G = 1.0 / np.sqrt(3.0)
-_HEX_GAUSS = _HEX_XI * _G
-_HEX_DN_GAUSS = _hex_dN(_HEX_GAUSS)             # weights all 1
-_HEX_DN_CORNER = _hex_dN(_HEX_XI)
-
-# wedge6: triangle (r, s) x zeta in [-1, 1]; nodes 0-2 bottom (zeta=-1), 3-5 top
-_W_TRI = np.array([[1 / 6, 1 / 6], [2 / 3, 1 / 6], [1 / 6, 2 / 3]])   # degree-2 rule, weights 1/6
-_W_TRI_CORNER = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
-
-
-def _wedge_dN(rs: np.ndarray, zeta: np.ndarray) -> np.ndarray:
-    """dN/d(r,s,zeta) at points (g,) -> (g, 6, 3)."""
-    r, s = rs[:, 0], rs[:, 1]
-    L = np.stack([1 - r - s, r, s], axis=1)                     # (g,3)
-    dL = np.array([[-1.0, -1.0], [1.0, 0.0], [0.0, 1.0]])       # (3,2)
-    lo, hi = (1 - zeta) / 2, (1 + zeta) / 2
-    d = np.empty((len(r), 6, 3))
-    for a in range(3):
-        d[:, a, 0] = dL[a, 0] * lo
-        d[:, a, 1] = dL[a, 1] * lo
-        d[:, a, 2] = -L[:, a] / 2
-        d[:, a + 3, 0] = dL[a, 0] * hi
-        d[:, a + 3, 1] = dL[a, 1] * hi
-        d[:, a + 3, 2] = L[:, a] / 2
-    return d
-
-
-_WZ = np.array([-_G, _G])
-_W_GAUSS_RS = np.repeat(_W_TRI, 2, axis=0)
-_W_GAUSS_Z = np.tile(_WZ, 3)
-_WEDGE_DN_GAUSS = _wedge_dN(_W_GAUSS_RS, _W_GAUSS_Z)           # weights 1/6 * 1
-_WEDGE_DN_CORNER = _wedge_dN(np.vstack([_W_TRI_CORNER, _W_TRI_CORNER]), np.repeat([-1.0, 1.0], 3))
-
-
-def _jac_det(coords: np.ndarray, conn: np.ndarray, dN: np.ndarray) -> np.ndarray:
-    X = coords[conn]                                            # (ne, k, 3)
-    J = np.einsum("gak,eai->egik", dN, X)                       # (ne, g, 3, 3)  dx_i/dxi_k
-    return np.linalg.det(J)
+def _corner_derivatives(ref: ReferenceElement) -> np.ndarray:
+    """dN_a/dxi_k at the element's own nodes (k, k, 3)."""
+    return REFERENCE_SHAPES[ref.name](REFERENCE_NODES[ref.name])[1]
 
 
 def jacobian_dets(coords: np.ndarray, conn: np.ndarray, cell_type: str, where: str = "gauss") -> np.ndarray:
-    """Jacobian determinants (ne, g) at the Gauss points or the corners (``where='corner'``)."""
-    if cell_type == "hex8":
-        dN = _HEX_DN_GAUSS if where == "gauss" else _HEX_DN_CORNER
-    elif cell_type == "wedge6":
-        dN = _WEDGE_DN_GAUSS if where == "gauss" else _WEDGE_DN_CORNER
-    else:
+    """Jacobian determinants (ne, g) at the Gauss points or the corners (``where='corner'``) of the
+    reference elements of :mod:`preprocessing.core.elements`."""
+    if cell_type not in REFERENCE_ELEMENTS:
         raise ValueError(f"unknown cell type {cell_type!r}")
-    return _jac_det(coords, conn, dN)
+    ref = REFERENCE_ELEMENTS[cell_type]
+    dN = ref.dN if where == "gauss" else _corner_derivatives(ref)
+    J = np.einsum("gak,eai->egik", dN, coords[conn])             # (ne, g, 3, 3)  dx_i/dxi_k
+    return np.linalg.det(J)
 
 
 def element_volumes(coords: np.ndarray, conn: np.ndarray, cell_type: str) -> np.ndarray:
     """Exact volumes [m^3]: trilinear hex by 2x2x2 Gauss, linear wedge by 3-point triangle x 2-point Gauss."""
     det = jacobian_dets(coords, conn, cell_type, "gauss")
-    w = 1.0 if cell_type == "hex8" else 1.0 / 6.0
-    return det.sum(axis=1) * w
+    return det @ REFERENCE_ELEMENTS[cell_type].gauss_weights
 
 
 def check_orientation(coords: np.ndarray, conn: np.ndarray, cell_type: str, elem_ids: np.ndarray,

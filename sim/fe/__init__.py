@@ -35,11 +35,11 @@ Public API (SI units throughout; details and derivations in docs/fe.md)::
     lumped_mass(model, density per material or element [kg/m³], scheme="rowsum"|"equal") -> (n,) kg
     write_vtu(path, model, x=None, point_data=None, cell_data=None) -> Path   (sim.fe.export)
 
-Node order of the cells follows the ANSYS ``.elem`` files (see sim.fe.elements). Benchmark:
+Node order of the cells follows the ANSYS ``.elem`` files (see preprocessing.core.elements). Benchmark:
 ``python -m sim.benchmarks.fe``.
 """
 from sim.fe.assembly import SolidModel, SolidResult, cauchy_stress, evaluate, lumped_mass, nodal_pressure, prepare
-from sim.fe.elements import HEX8, REFERENCE_ELEMENTS, WEDGE6, ReferenceElement
+from preprocessing.core.elements import HEX8, REFERENCE_ELEMENTS, WEDGE6, ReferenceElement
 from sim.fe.export import write_vtu
 from sim.fe.materials import AN, FACET, NP, Material, MooneyRivlin, NeoHookean, Yeoh
 

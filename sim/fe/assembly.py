@@ -26,7 +26,8 @@ import scipy.sparse as sp
 
 from preprocessing.core.errors import LSSInputError
 
-from sim.fe.elements import REFERENCE_ELEMENTS, ReferenceElement
+from preprocessing.core.geometry import freeze
+from preprocessing.core.elements import REFERENCE_ELEMENTS, ReferenceElement
 from sim.fe.materials import MooneyRivlin, NeoHookean, Yeoh
 
 _VOLUMETRIC = ("mean_dilatation", "gauss")
@@ -104,12 +105,6 @@ class SolidResult:
         return self.inverted.size == 0
 
 
-def _readonly(*arrays):
-    for a in arrays:
-        if a is not None:
-            a.setflags(write=False)
-
-
 def _err(source, problem, location=None, expected=None):
     return LSSInputError(source, problem, location=location, expected=expected)
 
@@ -118,7 +113,7 @@ def prepare(X, conn, cell_type: str, material_index, materials, *, element_ids=N
             source: str | None = None, volumetric: str = "mean_dilatation") -> SolidModel:
     """Precompute everything that depends only on the reference configuration.
 
-    ``X`` (n,3) m, ``conn`` (ne,k) 0-based node indices in the order of :mod:`sim.fe.elements`,
+    ``X`` (n,3) m, ``conn`` (ne,k) 0-based node indices in the order of :mod:`preprocessing.core.elements`,
     ``material_index`` (ne,) into ``materials``. ``element_ids`` (optional, e.g. file ids) and
     ``source`` (file name) are used in error messages. Raises :class:`LSSInputError` naming the
     element for bad indices, repeated nodes, or det(dX/dξ) <= 0 at any Gauss point.
@@ -225,9 +220,9 @@ def prepare(X, conn, cell_type: str, material_index, materials, *, element_ids=N
         if idx.size == ne:
             groups.append((m, slice(None)))
         elif idx.size:
-            _readonly(idx)
+            freeze(idx)
             groups.append((m, idx))
-    _readonly(X, conn, mi, eids, dNdX, dNdX_t, GG, wdetJ0, V0, bulk, edofs, indptr, indices, upper_slots,
+    freeze(X, conn, mi, eids, dNdX, dNdX_t, GG, wdetJ0, V0, bulk, edofs, indptr, indices, upper_slots,
               lower_slots, lower_src, valence)
     model = SolidModel(X=X, conn=conn, cell_type=cell_type, material_index=mi, materials=materials,
                       element_ids=eids, volumetric=volumetric, ref=ref, dNdX=dNdX, dNdX_t=dNdX_t, GG=GG,

@@ -10,7 +10,7 @@ from preprocessing.core.fileio import atomic_path
 
 from sim.fe.assembly import SolidModel
 
-# VTK cell names and the permutation from our node order (sim.fe.elements) to VTK's.
+# VTK cell names and the permutation from our node order (preprocessing.core.elements) to VTK's.
 # VTK_HEXAHEDRON uses the same order as ANSYS/ours. VTK_WEDGE expects the (0,1,2) face normal to
 # point away from (3,4,5), the opposite of our convention, so the triangles are reversed.
 _VTK = {"hex8": ("hexahedron", np.arange(8)), "wedge6": ("wedge", np.array([0, 2, 1, 3, 5, 4]))}

@@ -1,4 +1,4 @@
-"""Structured test meshes (boxes of hex8 or wedge6) in the node order of :mod:`sim.fe.elements`."""
+"""Structured test meshes (boxes of hex8 or wedge6) in the node order of :mod:`preprocessing.core.elements`."""
 from __future__ import annotations
 
 import numpy as np

@@ -181,7 +181,6 @@ def evaluate_strands(s: StrandSet, X: np.ndarray, tangent: bool = True, scale: f
 
 
 # ------------------------------------------------------------------------- collagen fibres
-RADIAL_FRACTIONS = {"R1I": 0.65, "R1A": 0.738, "R2A": 0.825, "R3A": 0.913, "R4A": 1.0}   # LSSBase.java l. 509-807, 2537-2656
 FIBRE_VOLUME_FRACTION = 0.16                                                         # LSSBase.java l. 509-807, 2537-2656
 
 

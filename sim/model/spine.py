@@ -26,7 +26,7 @@ from sim.bodies.multibody import Body, Multibody, PointFrame, build_multibody, m
 from sim.forces.contact import ContactElement, SDFGrid, build_sdf, extruded_facet, legacy_facet
 from sim.forces.elements import SolidElement
 from sim.forces.loads import BodyGravity, NodalGravity
-from sim.forces.springs import (RADIAL_FRACTIONS, ConstantTension, FollowerPath, StrandElement, StrandSet, TableLaw,
+from sim.forces.springs import (ConstantTension, FollowerPath, StrandElement, StrandSet, TableLaw,
                                 UWLaw, fibre_areas, lengths)
 
 log = logging.getLogger(__name__)
@@ -151,13 +151,6 @@ class SpineModel:
 
 
 # ------------------------------------------------------------------------------- helpers
-def _lumped(n, conn, vol, rho):
-    m = np.zeros(n)
-    k = conn.shape[1]
-    np.add.at(m, conn.reshape(-1), np.repeat(vol * rho / k, k))
-    return m
-
-
 def make_block(mb: Multibody, name, kind, level, X0, body, free, n_fe, solid, strands, contact, mass,
                   damping, beta, info, gravity: bool = True, strand_element=StrandElement):
     """A frozen block of points: free points (FE nodes, unknowns) and points attached to table bodies
@@ -263,7 +256,7 @@ def build_spine_model(data, options: SpineOptions = SpineOptions()) -> SpineMode
         strands = []
         damping = np.zeros(N)
         if options.fibres:
-            fr = np.array([RADIAL_FRACTIONS[f.name] for f in d.fibres])
+            fr = np.array([f.radial_fraction for f in d.fibres])
             Ls = np.array([f.total_length_file_m for f in d.fibres])
             r_ref, areas = fibre_areas(d.volume_an_m3, fr, Ls)
             idx = np.vstack([f.node_index for f in d.fibres]).astype(np.int64)
@@ -286,10 +279,9 @@ def build_spine_model(data, options: SpineOptions = SpineOptions()) -> SpineMode
                 L_geo = lengths(Xall, idx)
                 strands.append(StrandSet(lig.name, idx, UWLaw.from_geometry(L_geo, lig.eps_r, lig.eps_t, lig.k_N)))
         X0 = np.vstack(X)
-        vol = np.asarray(solid.V0)
         rho = np.where(np.asarray(d.region) == 0, NP_DENSITY, AN_DENSITY)
         mass = np.zeros(npts)
-        mass[:N] = _lumped(N, d.conn, vol * rho, 1.0)
+        mass[:N] = fe.lumped_mass(solid, rho, "equal")
         damp = np.zeros(npts)
         damp[:N] = damping
         c, n, area = _disc_plane(d)
@@ -316,8 +308,7 @@ def build_spine_model(data, options: SpineOptions = SpineOptions()) -> SpineMode
             hi_box = Y.max(0) + options.sdf_margin_m
             grid = build_sdf(fj.articular_process, lo_box, hi_box, options.sdf_spacing_m, off, options.sdf_cache_dir)
             cs = ContactSpec(fm.free.copy(), lo, grid, options.contact_stiffness_Pa_per_m * fm.contact_area)
-            vol = np.asarray(solid.V0)
-            mass = _lumped(len(fm.coords), fm.conn, vol, FACET_DENSITY)
+            mass = fe.lumped_mass(solid, [FACET_DENSITY], "equal")
             blocks.append(make_block(mb, f"facet {fj.level}{fj.side}", "facet", fj.level, fm.coords, body,
                                         fm.free, len(fm.coords), solid, (), cs, mass, np.zeros(len(fm.coords)), 0.1,
                                         {"upper": fj.upper, "lower": fj.lower, "side": fj.side, "variant": fm.variant},

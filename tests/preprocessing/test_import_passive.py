@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 import trimesh
 
+from preprocessing.core.elements import hex8_shape
 from preprocessing.passive import fe_io
 from preprocessing.passive.fe_io import element_volumes, read_fe_part
 from preprocessing.core.meshes import read_obj
@@ -90,7 +91,7 @@ def test_gauss_volume_is_exact_for_a_skewed_hex():
     n = 40
     g = (np.arange(n) + 0.5) / n * 2 - 1
     pts = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
-    dN = fe_io._hex_dN(pts)
+    dN = hex8_shape(pts)[1]
     det = np.linalg.det(np.einsum("gak,ai->gik", dN, x))
     assert v_gauss == pytest.approx(det.mean() * 8, rel=1e-4)
     assert v_gauss != pytest.approx(2.0, rel=1e-3)     # not the undistorted box

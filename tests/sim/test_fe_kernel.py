@@ -14,7 +14,7 @@ from scipy.optimize import brentq
 from scipy.spatial.transform import Rotation
 
 from preprocessing.core.errors import LSSInputError
-from sim.fe.elements import HEX8_NODES
+from preprocessing.core.elements import HEX8_NODES
 from sim.fe import lumped_mass
 from sim.fe import (AN, FACET, HEX8, NP, WEDGE6, MooneyRivlin, NeoHookean, Yeoh, cauchy_stress, evaluate,
                     nodal_pressure, prepare, write_vtu)

@@ -20,6 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from preprocessing.core.geometry import freeze
+
 HEX8_NODES = np.array([[-1, -1, -1], [1, -1, -1], [1, 1, -1], [-1, 1, -1],
                        [-1, -1, 1], [1, -1, 1], [1, 1, 1], [-1, 1, 1]], dtype=float)
 
@@ -72,8 +74,7 @@ def wedge6_shape(xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def _make(name: str, k: int, pts: np.ndarray, w: np.ndarray, shape) -> ReferenceElement:
     N, dN = shape(pts)
     E = np.linalg.inv(N)          # (k, ng): N is square (ng == k) and invertible for both rules
-    for a in (pts, w, N, dN, E):
-        a.setflags(write=False)
+    freeze(pts, w, N, dN, E)
     return ReferenceElement(name, k, pts, w, N, dN, E)
 
 
@@ -93,3 +94,8 @@ def _wedge6() -> ReferenceElement:
 HEX8 = _hex8()
 WEDGE6 = _wedge6()
 REFERENCE_ELEMENTS = {"hex8": HEX8, "wedge6": WEDGE6}
+#: natural coordinates of the element nodes, and the shape-function evaluators, by element name
+WEDGE6_NODES = np.array([[0, 0, -1], [1, 0, -1], [0, 1, -1], [0, 0, 1], [1, 0, 1], [0, 1, 1]], dtype=float)
+REFERENCE_NODES = {"hex8": HEX8_NODES, "wedge6": WEDGE6_NODES}
+REFERENCE_SHAPES = {"hex8": hex8_shape, "wedge6": wedge6_shape}
+freeze(HEX8_NODES, WEDGE6_NODES)
