@@ -18,26 +18,43 @@ SIGN = {"flexion": 1, "extension": -1, "left_lateral_bending": -1, "right_latera
         "left_axial_rotation": 1, "right_axial_rotation": -1}
 
 
-def plot_rom(rom, path_curves: str | Path, path_levels: str | Path) -> None:
-    """Moment–rotation curves of L1–S1 (three planes, with/without FL) and per-level ROM at the full moment."""
-    planes = (("flexion–extension", ("flexion", "extension")),
-              ("lateral bending", ("left_lateral_bending", "right_lateral_bending")),
-              ("axial rotation", ("left_axial_rotation", "right_axial_rotation")))
-    fig, axes = plt.subplots(1, 3, figsize=(13, 4.2))
+PLANES = (("flexion–extension", ("flexion", "extension")),
+          ("lateral bending", ("left_lateral_bending", "right_lateral_bending")),
+          ("axial rotation", ("left_axial_rotation", "right_axial_rotation")))
+
+
+def rom_curves(rom) -> dict[tuple[str, float, str], tuple[np.ndarray, np.ndarray]]:
+    """The L1–S1 moment–rotation curves drawn by :func:`plot_rom`: (plane title, follower load [N],
+    direction) -> (signed moment [N m], rotation [deg]). Pure-moment curves start at the unloaded
+    reference (0, 0); follower-load cases have their own 0 N m point (the posture under the load alone)."""
     tot = rom[(rom.level == "L1-S1") & rom.case.str.match(r"^(pure|FL)_")]
-    for ax, (title, dirs) in zip(axes, planes):
-        for fl, style in ((0.0, "-o"), (tot.follower_N.max() if len(tot) else 0.0, "--s")):
+    curves = {}
+    for title, dirs in PLANES:
+        for fl in (0.0, tot.follower_N.max() if len(tot) else 0.0):
             for d in dirs:
                 sub = tot[(tot.direction == d) & (tot.follower_N == fl)].sort_values("moment_Nm")
                 if sub.empty:
                     continue
                 sub = sub.drop_duplicates("moment_Nm", keep="last")
-                x = SIGN[d] * sub.moment_Nm.to_numpy()
-                y = sub[PLANE[d]].to_numpy()
-                if not np.any(sub.moment_Nm.to_numpy() == 0):      # FL cases have their own 0 N m point
+                x = SIGN[d] * sub.moment_Nm.to_numpy(float)
+                y = sub[PLANE[d]].to_numpy(float)
+                if not np.any(sub.moment_Nm.to_numpy() == 0):
                     x, y = np.r_[0.0, x], np.r_[0.0, y]
-                ax.plot(x, y, style, ms=3,
-                        color="C0" if fl == 0 else "C1", label=f"FL {fl:.0f} N" if d == dirs[0] else None)
+                curves[(title, float(fl), d)] = (x, y)
+    return curves
+
+
+def plot_rom(rom, path_curves: str | Path, path_levels: str | Path) -> None:
+    """Moment–rotation curves of L1–S1 (three planes, with/without FL) and per-level ROM at the full moment."""
+    planes = PLANES
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4.2))
+    curves = rom_curves(rom)
+    for ax, (title, dirs) in zip(axes, planes):
+        for (t, fl, d), (x, y) in curves.items():
+            if t != title:
+                continue
+            ax.plot(x, y, "-o" if fl == 0 else "--s", ms=3,
+                    color="C0" if fl == 0 else "C1", label=f"FL {fl:.0f} N" if d == dirs[0] else None)
         ax.set_title(f"L1–S1 {title}")
         ax.set_xlabel("moment [N m] (signed)")
         ax.set_ylabel("rotation [deg]")

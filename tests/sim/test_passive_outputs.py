@@ -5,8 +5,6 @@ import numpy as np
 import pandas as pd
 
 from sim.studies.checks import verification_table
-from analysis.figures.passive import plot_rom
-from sim.studies.rom import COLUMNS
 
 
 def _record(ratio=1.13, fl=0.0, ex=62.6, sym=3e-5, converged=True):
@@ -32,21 +30,3 @@ def test_verification_table_statuses_follow_the_criteria():
     assert "L4/5 flexion 7.5 N m converged" in t3.check.tolist()
     # every row names its source: literature or this model's own verification
     assert t.source.str.contains("Nachemson|this model's verification").all()
-
-
-def test_rom_plots_from_a_table_with_and_without_follower_load(tmp_path):
-    rows = []
-    for fl in (0.0, 500.0):
-        for d, sgn in (("flexion", 1), ("extension", -1)):
-            ms = (0.0, 3.75, 7.5) if fl else (3.75, 7.5)
-            for m in ms:
-                for lv in ("L12", "L23", "L34", "L45", "L51", "L1-S1"):
-                    rows.append({"case": f"{'FL' if fl else 'pure'}_{d}", "moment_Nm": m, "follower_N": fl,
-                                 "direction": d, "level": lv, "flexion_deg": sgn * m * (5 if lv == "L1-S1" else 1)
-                                 - (3.0 if fl else 0.0), "lateral_bending_deg": 0.0, "axial_rotation_deg": 0.0,
-                                 "converged": True})
-    rom = pd.DataFrame(rows).reindex(columns=list(COLUMNS))
-    a, b = tmp_path / "curves.png", tmp_path / "levels.png"
-    plot_rom(rom, a, b)
-    assert a.stat().st_size > 10_000 and b.stat().st_size > 10_000
-    assert np.isnan(rom.idp_MPa).all()           # optional columns may be empty

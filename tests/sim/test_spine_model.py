@@ -316,7 +316,7 @@ def test_facet_forces_flexion_extension_and_symmetry(data, sdf_cache):
     assert sum(c["extension"]["facet_force_N"].values()) > 1.0
     assert c["flexion"]["rotation_deg"][0] > 0 > c["extension"]["rotation_deg"][0]
     for k, s in out["symmetry"].items():
-        assert s["relative_error_main_axis"] < 0.05, (k, s)
+        assert s["relative_error_main_axis"] < 0.01, (k, s)      # the verification table's criterion
 
 
 def test_rom_case_rows_and_user_table_comparison(seg, tmp_path):
