@@ -10,6 +10,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from _contact import push_facets_into_contact  # tests/sim helper module
 from sim.bodies import multibody as mbm
 from sim.bodies.multibody import kinematics, skew
 from sim.forces.elements import Context, ElementResult, StepInputs
@@ -101,25 +102,11 @@ def test_backward_euler_oscillator_decays_by_the_analytic_factor():
     assert np.abs(st.V[[0, 1, 3, 4, 5]]).max() < 1e-12          # the other directions stay at rest
 
 
-def _push_facets(model, st, depth=0.1e-3):
-    kin = kinematics(model.mb, model.mb.model.createData(), st.q)
-    u = [x.copy() for x in st.u]
-    for i, blk in enumerate(model.blocks):
-        if blk.contact is None:
-            continue
-        X = solver.block_positions(model, blk, kin, u[i])
-        R, o = kin.R_WB[blk.contact.body], kin.p_WB[blk.contact.body]
-        d, g, _ = blk.contact.grid.evaluate((X[blk.contact.nodes] - o) @ R)
-        pos = np.searchsorted(blk.free, blk.contact.nodes)
-        u[i][pos] -= (d + depth)[:, None] * (g @ R.T)
-    return st.replace(u=tuple(u))
-
-
 def test_facet_stiffness_damping_vanishes_for_a_rigid_motion(seg):
     """The facet (deformed by contact at t_n) moved rigidly with its carrier vertebra L4 over the
     step: zero damping force; a deformation of the same size gives a clearly non-zero one."""
     ws = solver.new_workspace(seg)
-    st_n = _push_facets(seg, solver.initial_state(seg))
+    st_n = push_facets_into_contact(seg, solver.initial_state(seg), depth=0.1e-3)
     dyn = solver._dyn_context(seg, ws, st_n, 0.01, solver.SolverOptions())
     Rw = pin.exp3(np.array([0.02, -0.03, 0.01]))
     t = np.array([1e-4, -2e-4, 5e-5])

@@ -16,6 +16,7 @@ import pytest
 
 from preprocessing.core.errors import LSSInputError
 from sim import fe
+from _contact import push_facets_into_contact  # tests/sim helper module
 from sim.bodies.multibody import kinematics
 from sim.forces.elements import Context, StepInputs
 from sim.forces.loads import BodyGravity, LoadCase, moment_in_load_frame
@@ -48,21 +49,6 @@ def test_segment_counts(seg):
     assert disc.strands[0].n == 400                                  # 5 layers x 80 fibres
 
 
-def _push_facets_into_contact(model, st, depth=0.05e-3):
-    kin = kinematics(model.mb, model.mb.model.createData(), st.q)
-    u = [x.copy() for x in st.u]
-    for i, blk in enumerate(model.blocks):
-        if blk.contact is None:
-            continue
-        X = solver.block_positions(model, blk, kin, u[i])
-        R, o = kin.R_WB[blk.contact.body], kin.p_WB[blk.contact.body]
-        d, g, _ = blk.contact.grid.evaluate((X[blk.contact.nodes] - o) @ R)
-        n = g @ R.T
-        pos = np.searchsorted(blk.free, blk.contact.nodes)
-        u[i][pos] -= (d + depth)[:, None] * n
-    return st.replace(u=tuple(u))
-
-
 def _random_state(model, ws):
     """A perturbed configuration with active facet contact (and random velocities)."""
     st = solver.initial_state(model)
@@ -70,7 +56,7 @@ def _random_state(model, ws):
     nb = model.mb.n_bodies
     st = st.replace(q=solver.apply_increment(model.mb, kin, np.tile(np.r_[RNG.normal(0, 2e-4, 3), RNG.normal(0, 0.01, 3)], nb)),
                     u=tuple(u + RNG.normal(0, 2e-5, u.shape) for u in st.u))
-    return _push_facets_into_contact(model, st)
+    return push_facets_into_contact(model, st, depth=0.05e-3)
 
 
 def _fd_tangent_errors(model, ws, st, load, inputs, dyn=None):
