@@ -5,7 +5,8 @@
 ``run_osim_export``               -> OpenSim 4 model file
 ``run_muscle_figures``            -> Figure-1 views, per-group summary plot, wrap-contact table
 
-Every data table is read from the path the rule passes. Files and columns: ``docs/muscle_model.md``.
+Every data table is read from the path the rule passes; the reference data beside the record are checked
+against its hashes first. Files and columns: ``docs/muscle_model.md``.
 """
 from __future__ import annotations
 
@@ -19,7 +20,7 @@ import numpy as np
 import pandas as pd
 
 from analysis.figures.muscles import plot_figure1, plot_group_summary
-from preprocessing.acquisition.reference_data import christophy_geometry, vhp_geometry
+from preprocessing.acquisition.reference_data import christophy_geometry, verify_record, vhp_geometry
 from preprocessing.core import fileio
 from preprocessing.core.configuration import validated_section
 from preprocessing.muscle_model.auxiliary_bodies import load_auxiliary_bodies
@@ -60,6 +61,7 @@ def run_muscle_completion(record: str | Path, registered_csv: str | Path, transf
     project tables {"reference_bodies", "auxiliary", "transversus"}; ``out`` keys: muscles,
     reference_lengths, thorax_mesh, thorax_transform, body_masses, report."""
     t0 = time.perf_counter()
+    verify_record(record)
     root = Path(record).parent
     skeleton = load_reference_bodies(data["reference_bodies"])
     registered = pd.read_csv(registered_csv)
@@ -131,6 +133,7 @@ def run_muscle_figures(table_csv: str | Path, record: str | Path, thorax_obj: st
     """QA figures; ``out`` keys: figure1 (PNG), summary_plot (PNG), wrap_contact (CSV)."""
     muscles, params = read_muscle_table(table_csv)
     aux = load_auxiliary_bodies(auxiliary_csv)
+    verify_record(record)
     vg = vhp_geometry(Path(record).parent)
     bones = {n: target_bone(vg, n).mesh.vertices for n in REGISTERED_BONES}
     bones["thorax"] = load_obj(thorax_obj).vertices

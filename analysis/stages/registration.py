@@ -6,7 +6,8 @@
 ``run_surface_projection``      -> attachment points projected onto the target bone surfaces
 
 Inputs start from the reference-data record ``resources/reference_data.json``: the data lie beside
-it under ``vhp_lss/geometry`` and ``christophy_lumbar/geometry``. Outputs (``results/registration/``)
+it under ``vhp_lss/geometry`` and ``christophy_lumbar/geometry`` and are checked against the record's
+hashes when a stage starts. Outputs (``results/registration/``)
 are described in ``docs/registration.md``.
 """
 from __future__ import annotations
@@ -22,7 +23,7 @@ import pandas as pd
 from analysis.figures.registration import plot_bone
 from preprocessing.core import fileio
 from preprocessing.muscles.christophy import read_christophy_muscles
-from preprocessing.acquisition.reference_data import christophy_geometry, vhp_geometry
+from preprocessing.acquisition.reference_data import christophy_geometry, verify_record, vhp_geometry
 from preprocessing.muscles.reference_skeleton import load_reference_bodies, muscles_to_reference_world, muscles_to_tgt_axes
 from preprocessing.registration.affine import (RegistrationConfig, annotate_repeatability, detect_skeleton, fit_all,
                                               landmark_residuals_table, landmarks_from_table, landmarks_table,
@@ -34,6 +35,9 @@ log = logging.getLogger(__name__)
 
 
 def geometry_roots(record: str | Path) -> dict[str, Path]:
+    """The two geometry folders beside the reference-data record, verified against the record first
+    (a file changed after its verified copy raises, naming the file and both hashes)."""
+    verify_record(record)
     root = Path(record).parent
     return {"reference": christophy_geometry(root), "target": vhp_geometry(root)}
 
@@ -43,13 +47,16 @@ def _write_csv(df: pd.DataFrame, path: str | Path) -> None:
         df.to_csv(tmp, index=False, float_format="%.9g")
 
 
-def run_landmarks(record, out: Mapping[str, str | Path], cfg: RegistrationConfig) -> dict:
-    """Stage 1: ``out`` = {"reference": csv, "target": csv}."""
+def run_landmarks(record, reference_bodies_csv: str | Path, out: Mapping[str, str | Path],
+                  cfg: RegistrationConfig) -> dict:
+    """Stage 1: ``out`` = {"reference": csv, "target": csv}; ``reference_bodies_csv``: the reference body
+    table (places the reference bones)."""
     t0 = time.perf_counter()
     roots = geometry_roots(record)
+    ref_bodies = load_reference_bodies(reference_bodies_csv)
     counts = {}
     for sk, csv in out.items():
-        bones = load_bones(sk, roots[sk])
+        bones = load_bones(sk, roots[sk], ref_bodies)
         lms = detect_skeleton(bones, sk, cfg.landmark_dir)
         table = landmarks_table(sk, lms)
         _write_csv(table, csv)
@@ -58,14 +65,16 @@ def run_landmarks(record, out: Mapping[str, str | Path], cfg: RegistrationConfig
     return counts
 
 
-def run_landmark_repeatability(record, landmarks: Mapping[str, str | Path], out_csv, cfg: RegistrationConfig,
-                      progress: bool = True) -> pd.DataFrame:
-    """Stage 2: repeatability of the automatic landmarks on both skeletons, registration sets."""
+def run_landmark_repeatability(record, reference_bodies_csv: str | Path, landmarks: Mapping[str, str | Path],
+                               out_csv, cfg: RegistrationConfig, progress: bool = True) -> pd.DataFrame:
+    """Stage 2: repeatability of the automatic landmarks on both skeletons, registration sets;
+    ``reference_bodies_csv``: the reference body table (places the reference bones)."""
     t0 = time.perf_counter()
     roots = geometry_roots(record)
+    ref_bodies = load_reference_bodies(reference_bodies_csv)
     tabs, bases = [], {}
     for sk, csv in landmarks.items():
-        bones = load_bones(sk, roots[sk])
+        bones = load_bones(sk, roots[sk], ref_bodies)
         bases[sk] = landmarks_from_table(pd.read_csv(csv))
         tabs.append(repeatability(bones, sk, bases[sk], cfg, progress=progress))
     rep = pd.concat(tabs, ignore_index=True)
@@ -82,7 +91,7 @@ def run_landmark_repeatability(record, landmarks: Mapping[str, str | Path], out_
 
 def reference_muscles_tgt_axes(record, skeleton):
     roots = geometry_roots(record)
-    ms = read_christophy_muscles(roots["reference"] / "ChristophyMuscle.txt")
+    ms = read_christophy_muscles(roots["reference"] / "ChristophyMuscle.txt", skeleton)
     return muscles_to_tgt_axes(muscles_to_reference_world(ms, skeleton))
 
 
@@ -109,7 +118,7 @@ def run_affine_registration(record, landmarks: Mapping[str, str | Path], repeata
     fileio.write_json(out["transforms"], transforms_record(fits, {b: sk[b].translation_m for b in fits}))
     _write_csv(residuals_table(fits), out["residuals"])
     _write_csv(landmark_residuals_table(fits), out["landmark_residuals"])
-    ref_bones = load_bones("reference", roots["reference"])
+    ref_bones = load_bones("reference", roots["reference"], sk)
     tgt_bones = load_bones("target", roots["target"])
     pts = register_points(reference_muscles_tgt_axes(record, sk), ref_bones, fits, cfg.pelvis_points_on_sacrum)
     _write_csv(pts, out["affine_points"])

@@ -13,6 +13,7 @@ import numpy as np
 
 from preprocessing.core.fileio import write_json, write_text
 from preprocessing.muscles.christophy import read_christophy_muscles
+from preprocessing.muscles.reference_skeleton import ReferenceSkeleton
 from preprocessing.passive.ligament_io import AS_NAMES, MP_NAMES
 from preprocessing.passive.passive_model import FIBRE_LAYERS, FIBRE_REGIONS, PassiveSpineData, load_passive_spine
 
@@ -44,9 +45,9 @@ def _disc_entry(d) -> dict:
     }
 
 
-def _muscle_entry(christophy_root: Path) -> dict:
+def _muscle_entry(christophy_root: Path, reference_bodies: ReferenceSkeleton) -> dict:
     path = Path(christophy_root) / CHRISTOPHY_MUSCLE_FILE
-    ms = read_christophy_muscles(path)
+    ms = read_christophy_muscles(path, reference_bodies)
     groups = [g for g in ms.count_by_group()]
     by_group = {g: {s: ms.count_by_group(s).get(g, 0) for s in ("R", "L")} for g in groups}
     return {"status": "ok", "source": str(path), "fascicles": len(ms), "by_side": ms.count_by_side(),
@@ -54,8 +55,10 @@ def _muscle_entry(christophy_root: Path) -> dict:
 
 
 def build_inventory(geometry_root_vhp: str | Path, christophy_root: str | Path | None = None,
-                    passive: PassiveSpineData | None = None) -> dict:
-    """Counts of every imported input (see module doc). ``passive`` may be passed to avoid re-reading."""
+                    passive: PassiveSpineData | None = None, reference_bodies: ReferenceSkeleton | None = None) -> dict:
+    """Counts of every imported input (see module doc). ``passive`` may be passed to avoid re-reading;
+    ``reference_bodies`` (the reference body table) is needed with ``christophy_root`` (side correction of
+    the muscle file)."""
     p = passive if passive is not None else load_passive_spine(geometry_root_vhp)
     discs = {d.level: _disc_entry(d) for d in p.discs}
     ligs: dict[str, dict] = {}
@@ -113,8 +116,10 @@ def build_inventory(geometry_root_vhp: str | Path, christophy_root: str | Path |
     if christophy_root is None:
         inv["muscles"] = {"status": "not requested"}
     else:
+        if reference_bodies is None:
+            raise ValueError("the muscle inventory needs the reference body table (reference_bodies)")
         inv["christophy_root"] = str(christophy_root)
-        inv["muscles"] = _muscle_entry(Path(christophy_root))
+        inv["muscles"] = _muscle_entry(Path(christophy_root), reference_bodies)
         if inv["muscles"].get("status") == "ok":
             totals["muscle_fascicles"] = inv["muscles"]["fascicles"]
     return inv

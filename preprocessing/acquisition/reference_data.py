@@ -5,11 +5,14 @@ under ``resources/``, the upstream repository, commit and path, its SHA-256, siz
 :func:`obtain` copies each file from a local mirror (``LSS_REFERENCE_MIRROR`` or an explicit
 argument) or, without a mirror, downloads the pinned upstream revision. Every file is verified;
 a mismatch raises :class:`ReferenceDataError` naming the file and both hashes. Files are written
-to a temporary name and renamed only after verification, so nothing half-written is left.
+to a temporary name and renamed only after verification, so nothing half-written is left. The record
+of the copy lists every file with its hash; :func:`verify_record` checks the folder against it when a
+stage starts from it, so a file changed after its verified copy stops the stage.
 """
 from __future__ import annotations
 
 import hashlib
+import json
 import logging
 import os
 import shutil
@@ -18,17 +21,18 @@ import urllib.error
 import urllib.request
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Mapping
 
 from tqdm import tqdm
 
-from preprocessing.core.errors import LSSInputError, ReferenceDataError
+from preprocessing.core.errors import LSSInputError, ReferenceDataError, read_text
 from preprocessing.core.fileio import atomic_path
-from preprocessing.core.tables import iter_rows
+from preprocessing.core.tables import Column, TableSchema, read_table
 
 MIRROR_ENV = "LSS_REFERENCE_MIRROR"
+#: key of the record (``resources/reference_data.json``) listing every verified file with its hash and size
+RECORD_FILES = "verified_files"
 RAW_URL = "https://raw.githubusercontent.com/{repo}/{commit}/{path}"
-MANIFEST_COLUMNS = ("path", "dataset", "upstream_repo", "commit", "upstream_path", "sha256", "bytes",
-                    "licence", "licence_file")
 
 log = logging.getLogger(__name__)
 
@@ -50,22 +54,35 @@ class ManifestEntry:
         return RAW_URL.format(repo=self.upstream_repo, commit=self.commit, path=self.upstream_path)
 
 
+#: ``data/reference_manifest.csv``: one row per pinned file. ``path`` unique (relative, checked below),
+#: ``sha256`` 64 hex digits, ``commit`` 40 hex digits, ``bytes`` an integer >= 0.
+MANIFEST_SCHEMA = TableSchema("manifest", (
+    Column("path", unique=True), Column("dataset"), Column("upstream_repo"), Column("commit"),
+    Column("upstream_path"), Column("sha256"), Column("bytes", "int", min=0, unit="bytes"), Column("licence"),
+    Column("licence_file")))
+MANIFEST_COLUMNS = MANIFEST_SCHEMA.names
+
+
+def _hex(path: Path, line: int, row, column: str, digits: int) -> str:
+    v = row[column].lower()
+    if len(v) != digits or any(c not in "0123456789abcdef" for c in v):
+        raise LSSInputError(path, f"bad {column} {row[column]!r}", line=line, location=f"column {column}",
+                            expected=f"{digits} hex digits")
+    return v
+
+
 def read_manifest(path: str | Path) -> list[ManifestEntry]:
-    """Read and validate the manifest; errors name the file and line."""
+    """Read and validate the manifest (:data:`MANIFEST_SCHEMA`); errors name the file, line and column."""
     path = Path(path)
     entries = []
-    for i, row in iter_rows(path, MANIFEST_COLUMNS, "manifest"):
-        sha = row["sha256"].strip().lower()
-        if len(sha) != 64 or any(c not in "0123456789abcdef" for c in sha):
-            raise LSSInputError(path, f"bad sha256 {row['sha256']!r}", line=i, expected="64 hex digits")
-        try:
-            size = int(row["bytes"])
-        except ValueError:
-            raise LSSInputError(path, f"bad size {row['bytes']!r}", line=i, expected="an integer") from None
+    for i, row in read_table(path, MANIFEST_SCHEMA):
+        sha = _hex(path, i, row, "sha256", 64)
+        commit = _hex(path, i, row, "commit", 40)
         if row["path"].startswith("/") or ".." in Path(row["path"]).parts:
-            raise LSSInputError(path, f"unsafe path {row['path']!r}", line=i, expected="a relative path")
-        entries.append(ManifestEntry(row["path"], row["dataset"], row["upstream_repo"], row["commit"],
-                                     row["upstream_path"], sha, size, row["licence"], row["licence_file"]))
+            raise LSSInputError(path, f"unsafe path {row['path']!r}", line=i, location="column path",
+                                expected="a relative path")
+        entries.append(ManifestEntry(row["path"], row["dataset"], row["upstream_repo"], commit,
+                                     row["upstream_path"], sha, row["bytes"], row["licence"], row["licence_file"]))
     return entries
 
 
@@ -143,7 +160,53 @@ def obtain(dest: str | Path, manifest: str | Path, mirror: str | Path | None = N
         "seconds": round(time.perf_counter() - t0, 3),
         "total_bytes": sum(e.bytes for e in entries),
         "licences": sorted({f"{e.dataset}: {e.licence} ({e.licence_file})" for e in entries}),
+        # the verified copy: what :func:`verify_resources` checks whenever a stage starts from the folder
+        RECORD_FILES: {e.path: {"sha256": e.sha256, "bytes": e.bytes} for e in entries},
     }
+
+
+def verify_resources(dest: str | Path, files: Mapping[str, Mapping] | list[ManifestEntry]) -> int:
+    """Check that every file of the verified copy in ``dest`` is unchanged; returns the number checked.
+
+    ``files``: the record's ``verified_files`` ({path: {"sha256", "bytes"}}) or manifest entries. A missing
+    file or one whose content changed raises :class:`ReferenceDataError` naming the file and both
+    hashes (run the ``reference_data`` rule again, e.g. ``snakemake --forcerun reference_data``, to
+    restore the pinned copy). Costs one SHA-256 pass over the files (about 29 MB).
+    """
+    dest = Path(dest)
+    if not isinstance(files, Mapping):
+        files = {e.path: {"sha256": e.sha256, "bytes": e.bytes} for e in files}
+    restore = "the pinned file (restore it: snakemake --forcerun reference_data)"
+    for rel, want in files.items():
+        target = dest / rel
+        if not target.is_file():
+            raise ReferenceDataError(target, "missing from the verified reference data",
+                                     expected=f"{restore}, sha256 {want['sha256']}")
+        actual = sha256_of(target)
+        if actual != want["sha256"]:
+            raise ReferenceDataError(target, f"changed after its verified copy: sha256 {actual}",
+                                     expected=f"{restore}, sha256 {want['sha256']}")
+    return len(files)
+
+
+def verify_record(record: str | Path) -> int:
+    """:func:`verify_resources` for the folder of the reference-data record (``resources/reference_data.json``)
+    against the file list the record holds; a record without that list raises (written by an older version:
+    run ``snakemake --forcerun reference_data``)."""
+    record = Path(record)
+    try:
+        rec = json.loads(read_text(record))
+    except json.JSONDecodeError as exc:
+        raise LSSInputError(record, f"not valid JSON ({exc.msg})", line=exc.lineno,
+                            expected="the record written by the reference_data rule") from None
+    files = rec.get(RECORD_FILES) if isinstance(rec, dict) else None
+    if not isinstance(files, dict) or not files:
+        raise ReferenceDataError(record, f"no {RECORD_FILES!r} list of the verified files",
+                                 expected="a record written by the current reference_data rule "
+                                          "(snakemake --forcerun reference_data)")
+    n = verify_resources(record.parent, files)
+    log.info("reference data: %d files unchanged since their verified copy (%s)", n, record)
+    return n
 
 
 def resource_path(rel: str, root: str | Path) -> Path:

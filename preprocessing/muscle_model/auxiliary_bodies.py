@@ -25,12 +25,10 @@ import numpy as np
 
 from preprocessing.core.errors import LSSInputError
 from preprocessing.core.geometry import elementary_rotation, read_only
-from preprocessing.core.tables import iter_rows, optional_float
+from preprocessing.core.tables import Column, TableSchema, read_table
 
 MIRROR_Y = np.diag([1.0, -1.0, 1.0])
 
-_COLUMNS = ("name", "table1_row", "geometry", "dim_x_m", "dim_y_m", "dim_z_m", "radius_m", "length_m",
-            "tx_m", "ty_m", "tz_m", "rx_deg", "ry_deg", "rz_deg", "rotation_order", "parent_body", "role", "source")
 GEOMETRIES = ("ellipsoid", "cylinder")
 
 
@@ -159,28 +157,47 @@ class AuxiliaryBodySet:
         return tuple(b.name for b in self.bodies)
 
 
+#: Bound on a dimension or translation of an auxiliary body [m] (the model's size: the bodies of Table 1
+#: measure at most 0.3 m and lie within 0.3 m of the world origin).
+MAX_SIZE_M = 2.0
+
+#: ``data/auxiliary_bodies.csv`` (Remus et al. 2023 Table 1 bodies). Dimensions are optional per geometry
+#: (semi-axes for ellipsoids, radius and length for cylinders; checked by :class:`AuxiliaryBody`), > 0 and
+#: <= 2 m; translations within +-2 m; angles within +-360 deg.
+SCHEMA = TableSchema("auxiliary body table", (
+    Column("name", unique=True),
+    Column("table1_row", "int", min=1, unique=True),
+    Column("geometry"),
+    *(Column(c, "float", min=0.0, min_open=True, max=MAX_SIZE_M, required=False, unit="m")
+      for c in ("dim_x_m", "dim_y_m", "dim_z_m", "radius_m", "length_m")),
+    *(Column(f"t{a}_m", "float", min=-MAX_SIZE_M, max=MAX_SIZE_M, unit="m") for a in "xyz"),
+    *(Column(f"r{a}_deg", "float", min=-360.0, max=360.0, unit="deg") for a in "xyz"),
+    Column("rotation_order", required=False), Column("parent_body"), Column("role", required=False),
+    Column("source")))
+
+
 def load_auxiliary_bodies(path: str | Path) -> AuxiliaryBodySet:
-    """Read ``data/auxiliary_bodies.csv``; every row must cite a source."""
+    """Read ``data/auxiliary_bodies.csv`` (:data:`SCHEMA`); every row must cite a source."""
     path = Path(path)
     out = []
-    for i, row in iter_rows(path, _COLUMNS, "auxiliary body table"):
-        if not row["source"].strip():
-            raise LSSInputError(path, "empty source", line=i, expected="a citation")
-        geom = row["geometry"].strip()
+    for i, row in read_table(path, SCHEMA):
+        geom = row["geometry"]
         if geom not in GEOMETRIES:
-            raise LSSInputError(path, f"geometry {geom!r}", line=i, expected=" or ".join(GEOMETRIES))
-        vals = {k: optional_float(row, k, path, i) for k in _COLUMNS if k.endswith(("_m", "_deg"))}
-        t = [vals["tx_m"], vals["ty_m"], vals["tz_m"]]
-        r = [vals["rx_deg"], vals["ry_deg"], vals["rz_deg"]]
-        if not np.all(np.isfinite(t + r)):
-            raise LSSInputError(path, "translation/rotation incomplete", line=i, expected="6 numbers")
+            raise LSSInputError(path, f"geometry {geom!r}", line=i, location="column geometry",
+                                expected=" or ".join(GEOMETRIES))
+        order = row["rotation_order"] or "XYZ"
+        if sorted(order) != ["X", "Y", "Z"]:
+            raise LSSInputError(path, f"rotation order {order!r}", line=i, location="column rotation_order",
+                                expected="a permutation of XYZ (body-fixed axis order), or empty for XYZ")
         try:
             out.append(AuxiliaryBody(
-                name=row["name"].strip(), table1_row=int(row["table1_row"]), geometry=geom,
-                semi_axes_m=[vals["dim_x_m"], vals["dim_y_m"], vals["dim_z_m"]], radius_m=vals["radius_m"],
-                length_m=vals["length_m"], translation_m=t, rotation_deg=r,
-                rotation_order=row["rotation_order"].strip() or "XYZ", parent_body=row["parent_body"].strip(),
-                role=row["role"].strip(), source=row["source"].strip()))
+                name=row["name"], table1_row=row["table1_row"], geometry=geom,
+                semi_axes_m=[row["dim_x_m"], row["dim_y_m"], row["dim_z_m"]], radius_m=row["radius_m"],
+                length_m=row["length_m"], translation_m=[row[f"t{a}_m"] for a in "xyz"],
+                rotation_deg=[row[f"r{a}_deg"] for a in "xyz"],
+                rotation_order=order, parent_body=row["parent_body"],
+                role=row["role"], source=row["source"]))
         except ValueError as exc:
-            raise LSSInputError(path, str(exc), line=i) from None
+            raise LSSInputError(path, str(exc), line=i,
+                                expected="three semi-axes for an ellipsoid, radius and length for a cylinder") from None
     return AuxiliaryBodySet(tuple(out), str(path))

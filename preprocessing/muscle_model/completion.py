@@ -342,7 +342,7 @@ def build_completed_model(christophy_geometry: str | Path, vhp_geometry: str | P
     """
     cg, vg = Path(christophy_geometry), Path(vhp_geometry)
     sk = skeleton
-    ref = read_christophy_muscles(cg / "ChristophyMuscle.txt")
+    ref = read_christophy_muscles(cg / "ChristophyMuscle.txt", sk)
     tgtax = muscles_to_tgt_axes(muscles_to_reference_world(ref, sk))
     if "L1" not in transforms:
         raise LSSInputError(None, "no L1 transform", expected="an L1 entry in transforms.json (the substitute thorax is fitted to L1)")

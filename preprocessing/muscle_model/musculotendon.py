@@ -22,6 +22,7 @@ wrapped fascicles ``l^MT`` is the via-point polyline length (see the OpenSim cro
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Mapping
@@ -29,8 +30,7 @@ from typing import Mapping
 import numpy as np
 
 from preprocessing.core.configuration import validated_section
-from preprocessing.core.errors import LSSInputError
-from preprocessing.core.tables import iter_rows
+from preprocessing.core.tables import Column, TableSchema, read_table
 from preprocessing.muscles.muscle_set import MuscleSet
 
 #: body mass table subject of the target model and the reference data sets (data/body_masses.csv)
@@ -98,33 +98,33 @@ class MusculotendonParameters:
     notes: str
 
 
+#: ``data/muscle_sarcomere_lengths.csv``: one row per muscle group. Range: the measured human trunk
+#: sarcomere lengths of the reference port lie between 2.27 and 3.11 µm; 1.5–4.5 µm spans the
+#: physiological range of skeletal muscle (the filament overlap ends near 4 µm).
+SARCOMERE_SCHEMA = TableSchema("sarcomere table", (
+    Column("group", unique=True),
+    Column("sarcomere_length_um", "float", min=1.5, max=4.5, unit="µm"),
+    Column("source")))
+
+#: ``data/body_masses.csv``: one row per subject (target model, reference data sets). An empty mass means
+#: "not sourced" (mass ratio 1); a given mass must be an adult body mass, 20–300 kg.
+BODY_MASS_SCHEMA = TableSchema("body mass table", (
+    Column("subject", unique=True), Column("role"),
+    Column("body_mass_kg", "float", min=20.0, max=300.0, required=False, unit="kg"),
+    Column("source")), unique_together=(("subject", "role"),))
+
+
 def load_sarcomere_lengths(path: str | Path) -> dict[str, float]:
-    """Group → sarcomere length [m]."""
-    path = Path(path)
-    out = {}
-    for i, r in iter_rows(path, ("group", "sarcomere_length_um", "source"), "sarcomere table"):
-        try:
-            v = float(r["sarcomere_length_um"])
-        except (KeyError, ValueError):
-            raise LSSInputError(path, f"bad sarcomere length {r.get('sarcomere_length_um')!r}", line=i,
-                                expected="a number in µm") from None
-        if not r.get("source", "").strip():
-            raise LSSInputError(path, "empty source", line=i, expected="a citation")
-        out[r["group"].strip()] = v * 1e-6
-    return out
+    """Group → sarcomere length [m] (:data:`SARCOMERE_SCHEMA`; errors name file, line and column)."""
+    return {r["group"]: float(r["sarcomere_length_um"]) * 1e-6 for _, r in read_table(path, SARCOMERE_SCHEMA)}
 
 
 def load_body_masses(path: str | Path) -> dict[str, tuple[float | None, str]]:
-    """Subject → (mass kg or None if not sourced, source)."""
-    path = Path(path)
+    """Subject → (mass kg or None if not sourced, source) (:data:`BODY_MASS_SCHEMA`)."""
     out = {}
-    for i, r in iter_rows(path, ("subject", "role", "body_mass_kg", "source"), "body mass table"):
-        s = (r.get("body_mass_kg") or "").strip()
-        try:
-            m = float(s) if s else None
-        except ValueError:
-            raise LSSInputError(path, f"bad body mass {s!r}", line=i, expected="kg or empty") from None
-        out[r["subject"].strip()] = (m, r["source"].strip())
+    for _, r in read_table(path, BODY_MASS_SCHEMA):
+        m = float(r["body_mass_kg"])
+        out[r["subject"]] = (None if math.isnan(m) else m, r["source"])
     return out
 
 

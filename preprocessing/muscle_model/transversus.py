@@ -22,15 +22,15 @@ left side is its mirror image (:mod:`preprocessing.muscle_model.completion`).
 """
 from __future__ import annotations
 
-import csv
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Mapping, Sequence
 
 import numpy as np
 
+from preprocessing.core.errors import MAX_COORDINATE_M, LSSInputError, check_number
+from preprocessing.core.tables import Column, TableSchema, read_table
 from preprocessing.muscle_model.auxiliary_bodies import AuxiliaryBody
-from preprocessing.core.errors import LSSInputError
 from preprocessing.muscles.muscle_set import Fascicle, PathPoint, Quantity
 
 BAND_M = 0.002
@@ -51,26 +51,88 @@ class TAParameter:
         return float(self.value)
 
 
-def load_ta_parameters(path: str | Path) -> dict[str, TAParameter]:
-    path = Path(path)
+#: ``data/transversus_abdominis.csv``: one row per parameter (text value, unit, source).
+TA_SCHEMA = TableSchema("TA parameter table", (
+    Column("parameter", unique=True), Column("value"), Column("unit"), Column("source")))
+
+
+@dataclass(frozen=True)
+class TAParameterSpec:
+    """What one TA parameter must hold: ``kind`` int/float/text, its unit and (numbers) its range."""
+
+    kind: str
+    unit: str
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False
+    hi_open: bool = False
+    required: bool = True
+    choices: tuple[str, ...] = ()
+
+
+#: Every parameter of the TA table. Ranges: fascicle counts 0-100 per region (the paper's TA has 10 per
+#: side, Remus et al. 2023 Table 2); PCSA per side 0-200 cm^2 (the largest human muscles reach about
+#: 200 cm^2); fibre ratio (0, 1] (fascicle / musculotendon length); pennation [0, 90) deg; the
+#: fascia attachment height within the model's size. ``pcsa_split``: only the equal split is built.
+TA_PARAMETERS: dict[str, TAParameterSpec] = {
+    "fascicles_per_side": TAParameterSpec("int", "1", 1, 100),
+    "costal_fascicles": TAParameterSpec("int", "1", 0, 100),
+    "thoracolumbar_fascia_fascicles": TAParameterSpec("int", "1", 0, 100),
+    "iliac_crest_fascicles": TAParameterSpec("int", "1", 0, 100),
+    "pcsa_per_side_cm2": TAParameterSpec("float", "cm2", 0.0, 200.0, lo_open=True),
+    "fibre_ratio": TAParameterSpec("float", "1", 0.0, 1.0, lo_open=True),
+    "pennation_deg": TAParameterSpec("float", "deg", 0.0, 90.0, hi_open=True),
+    "tlf_attachment_height_m": TAParameterSpec("float", "m", 0.0, MAX_COORDINATE_M, lo_open=True, required=False),
+    "origin_regions": TAParameterSpec("text", "-", required=False),
+    "fibre_orientation": TAParameterSpec("text", "-", required=False),
+    "pcsa_split": TAParameterSpec("text", "-", required=False, choices=("equal",)),
+    "insertion_body": TAParameterSpec("text", "-", required=False),
+    "via_points": TAParameterSpec("text", "-", required=False),
+}
+_REGION_COUNTS = ("costal_fascicles", "thoracolumbar_fascia_fascicles", "iliac_crest_fascicles")
+
+
+def _check_ta_value(path: Path, line: int, name: str, value: str, unit: str) -> None:
+    spec = TA_PARAMETERS.get(name)
+    if spec is None:
+        raise LSSInputError(path, f"unknown TA parameter {name!r}", line=line, location="column parameter",
+                            expected=f"one of {sorted(TA_PARAMETERS)}")
+    if unit != spec.unit:
+        raise LSSInputError(path, f"{name}: unit {unit!r}", line=line, location="column unit",
+                            expected=f"{spec.unit!r}")
+    if spec.kind == "text":
+        if spec.choices and value not in spec.choices:
+            raise LSSInputError(path, f"{name} = {value!r}", line=line, location="column value",
+                                expected=" or ".join(repr(c) for c in spec.choices) + " (the split implemented)")
+        return
     try:
-        fh = path.open(newline="", encoding="utf-8")
-    except FileNotFoundError:
-        raise LSSInputError(path, "TA parameter table not found") from None
-    out = {}
-    with fh:
-        reader = csv.DictReader(fh)
-        if tuple(reader.fieldnames or ()) != ("parameter", "value", "unit", "source"):
-            raise LSSInputError(path, f"header {reader.fieldnames}", line=1, expected="parameter,value,unit,source")
-        for i, row in enumerate(reader, start=2):
-            if not row["source"].strip():
-                raise LSSInputError(path, "empty source", line=i, expected="a citation or 'not sourced: ...'")
-            out[row["parameter"].strip()] = TAParameter(row["parameter"].strip(), row["value"].strip(),
-                                                        row["unit"].strip(), row["source"].strip())
-    for k in ("fascicles_per_side", "costal_fascicles", "thoracolumbar_fascia_fascicles", "iliac_crest_fascicles",
-              "pcsa_per_side_cm2", "fibre_ratio", "pennation_deg"):
-        if k not in out:
-            raise LSSInputError(path, f"parameter {k!r} missing", expected="one row per TA parameter")
+        v = int(value) if spec.kind == "int" else float(value)
+    except ValueError:
+        raise LSSInputError(path, f"non-numeric {name} {value!r}", line=line, location="column value",
+                            expected=("an integer" if spec.kind == "int" else "a number") + f" in {spec.unit}") from None
+    check_number(v, name, lo=spec.lo, hi=spec.hi, lo_open=spec.lo_open, hi_open=spec.hi_open, unit=spec.unit,
+                 file=path, line=line, location="column value")
+
+
+def load_ta_parameters(path: str | Path) -> dict[str, TAParameter]:
+    """Read the TA table (:data:`TA_SCHEMA`); every value checked against :data:`TA_PARAMETERS`, the region
+    counts must add up to ``fascicles_per_side``. Errors name file, line and column."""
+    path = Path(path)
+    out, lines = {}, {}
+    for i, row in read_table(path, TA_SCHEMA):
+        name = row["parameter"]
+        _check_ta_value(path, i, name, row["value"], row["unit"])
+        out[name] = TAParameter(name, row["value"], row["unit"], row["source"])
+        lines[name] = i
+    missing = [k for k, spec in TA_PARAMETERS.items() if spec.required and k not in out]
+    if missing:
+        raise LSSInputError(path, f"parameter(s) {missing} missing", expected="one row per TA parameter")
+    total = sum(int(out[k].value) for k in _REGION_COUNTS)
+    if total != int(out["fascicles_per_side"].value):
+        raise LSSInputError(path, f"the region counts {', '.join(_REGION_COUNTS)} add up to {total}",
+                            line=lines["fascicles_per_side"], location="column value",
+                            expected=f"fascicles_per_side = {total} or region counts adding up to "
+                                     f"{out['fascicles_per_side'].value}")
     return out
 
 

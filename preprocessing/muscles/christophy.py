@@ -32,7 +32,7 @@ import numpy as np
 from preprocessing.core.errors import LSSInputError, SourceLine, check_coordinates, parse_floats, parse_ints, read_lines
 from preprocessing.muscles.muscle_set import (MIRROR_BODY, REFERENCE_TO_PROJECT_BODY, Fascicle, MuscleSet, PathPoint, Quantity,
                       WrapRef, point_kinds, strip_side)
-from preprocessing.muscles.reference_skeleton import load_reference_bodies
+from preprocessing.muscles.reference_skeleton import ReferenceSkeleton
 
 # keyword -> (unit, kind) for the scalar lines; kind "float" or "int"
 SCALAR_KEYWORDS: dict[str, tuple[str, str]] = {
@@ -235,8 +235,12 @@ def world_mean_z(f: Fascicle, translation_z: dict[str, float]) -> float:
     return float(np.mean([p.position_m[2] + translation_z[p.body] for p in f.points]))
 
 
-def read_christophy_muscles(path: str | Path, correct_sides: bool = True) -> MuscleSet:
-    """Parse ``ChristophyMuscle.txt`` into a reference-segment-frame :class:`MuscleSet` (see module doc)."""
+def read_christophy_muscles(path: str | Path, skeleton: ReferenceSkeleton | None,
+                            correct_sides: bool = True) -> MuscleSet:
+    """Parse ``ChristophyMuscle.txt`` into a reference-segment-frame :class:`MuscleSet` (see module doc).
+
+    ``skeleton``: the reference body table (:func:`~preprocessing.muscles.reference_skeleton.load_reference_bodies`),
+    whose segment translations decide the geometric side of each block; needed when ``correct_sides``."""
     path = Path(path)
     blocks = _parse_blocks(path)
     first_of: dict[str, int] = {}
@@ -249,7 +253,9 @@ def read_christophy_muscles(path: str | Path, correct_sides: bool = True) -> Mus
     if not correct_sides:
         return MuscleSet(tuple(fas.values()), "reference_segment", str(path))
 
-    tz = {b.body: float(b.translation_m[2]) for b in load_reference_bodies().bodies}
+    if skeleton is None:
+        raise ValueError("the side correction needs the reference body table (skeleton)")
+    tz = {b.body: float(b.translation_m[2]) for b in skeleton.bodies}
     geo_side = {}
     for n, f in fas.items():
         z = world_mean_z(f, tz)

@@ -1,6 +1,7 @@
 """Reference (Christophy 2012 / ArtiSynth port) body placements and the REF → TGT axis change.
 
-Facts come from ``data/christophy_reference_bodies.csv`` (one row per muscle-file segment, each
+Facts come from the reference body table ``christophy_reference_bodies.csv`` of the project data (its
+path is always passed by the caller; one row per muscle-file segment, each
 with a ``source`` naming the Java file of the ArtiSynth port amir-abdi/artisynth-rl). Rules
 (``LumbarSpineBaseDemo.java``: meshes are scaled in body coordinates, then translated; checked by
 the median distance of the muscle points to their own segment's mesh, 0.3–1.0 mm for the lumbar,
@@ -25,9 +26,6 @@ import numpy as np
 from preprocessing.core.errors import LSSInputError
 from preprocessing.core.tables import Column, TableSchema, read_table
 from preprocessing.muscles.muscle_set import REFERENCE_TO_PROJECT_BODY, MuscleSet
-
-PROJECT_ROOT = Path(__file__).resolve().parents[2]
-REFERENCE_BODIES_CSV = PROJECT_ROOT / "data" / "christophy_reference_bodies.csv"
 
 R_REF_TO_TGT = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 R_REF_TO_TGT.setflags(write=False)
@@ -122,8 +120,9 @@ class ReferenceSkeleton:
         return tuple(Path(geometry_root) / m for m in self[body].meshes)
 
 
-def load_reference_bodies(path: str | Path = REFERENCE_BODIES_CSV) -> ReferenceSkeleton:
-    """Read the REF body table; every row must name a known segment and cite a source."""
+def load_reference_bodies(path: str | Path) -> ReferenceSkeleton:
+    """Read the REF body table (the project's ``christophy_reference_bodies.csv``, path given by the caller);
+    every row must name a known segment and cite a source."""
     path = Path(path)
     bodies = []
     for i, row in read_table(path, SCHEMA):
@@ -163,12 +162,11 @@ def inertia_ref_to_tgt(diag: np.ndarray) -> np.ndarray:
     return _ro(np.abs(np.diag(R_REF_TO_TGT @ np.diag(d) @ R_REF_TO_TGT.T)))
 
 
-def muscles_to_reference_world(muscles: MuscleSet, skeleton: ReferenceSkeleton | None = None) -> MuscleSet:
-    """Segment-frame points → REF world (translation per segment)."""
+def muscles_to_reference_world(muscles: MuscleSet, skeleton: ReferenceSkeleton) -> MuscleSet:
+    """Segment-frame points → REF world (translation per segment of ``skeleton``)."""
     if muscles.frame != "reference_segment":
         raise ValueError(f"expected frame reference_segment, got {muscles.frame}")
-    sk = skeleton or load_reference_bodies()
-    return muscles.transformed(lambda body, xyz: sk[body].point_to_world(xyz), "reference_world",
+    return muscles.transformed(lambda body, xyz: skeleton[body].point_to_world(xyz), "reference_world",
                                note="segment -> reference world: p + t_segment (LumbarSpineBaseDemo.java placements)")
 
 

@@ -5,7 +5,7 @@
   the vertebral bodies (as ``LSSBase.java`` uses them); ``Humerus_l.obj`` is inside-out (signed
   volume < 0, measured) and gets its winding flipped.
 * reference (Christophy, ``christophy_lumbar/geometry``): vertices mapped to REF world by
-  ``S·v + t`` (``LumbarSpineBaseDemo.java`` placements, table ``data/christophy_reference_bodies.csv``)
+  ``S·v + t`` (``LumbarSpineBaseDemo.java`` placements, the reference body table passed by the caller)
   and then by R into TGT axes. The two pelvis halves ``pelvis_rv``/``pelvis_lv`` are concatenated
   (the target pelvis is one body with both hip bones).
 
@@ -23,7 +23,7 @@ import numpy as np
 import trimesh
 
 from preprocessing.core.meshes import read_obj
-from preprocessing.muscles.reference_skeleton import ReferenceSkeleton, load_reference_bodies, ref_to_tgt
+from preprocessing.muscles.reference_skeleton import ReferenceSkeleton, ref_to_tgt
 
 log = logging.getLogger(__name__)
 
@@ -81,9 +81,9 @@ def target_bone(vhp_geometry: str | Path, name: str) -> Bone:
     return Bone("target", name, mesh, tuple(str(f) for f in files), flipped)
 
 
-def reference_bone(christophy_geometry: str | Path, name: str, skeleton: ReferenceSkeleton | None = None) -> Bone:
-    sk = skeleton or load_reference_bodies()
-    body = sk[name]
+def reference_bone(christophy_geometry: str | Path, name: str, skeleton: ReferenceSkeleton) -> Bone:
+    """One reference bone placed by the reference body table ``skeleton`` (``load_reference_bodies``)."""
+    body = skeleton[name]
     parts, files = [], []
     for m in body.meshes:
         f = Path(christophy_geometry) / m
@@ -95,11 +95,15 @@ def reference_bone(christophy_geometry: str | Path, name: str, skeleton: Referen
     return Bone("reference", name, mesh, tuple(files), flipped)
 
 
-def load_bones(skeleton: str, root: str | Path, names=REGISTERED_BONES) -> dict[str, Bone]:
-    """All bones of one skeleton; ``root`` is the skeleton's geometry folder."""
+def load_bones(skeleton: str, root: str | Path, reference_bodies: ReferenceSkeleton | None = None,
+               names=REGISTERED_BONES) -> dict[str, Bone]:
+    """All bones of one skeleton; ``root`` is the skeleton's geometry folder; ``reference_bodies`` (the
+    reference body table, :func:`~preprocessing.muscles.reference_skeleton.load_reference_bodies`) places
+    the reference bones and is required for ``skeleton="reference"``."""
     if skeleton == "target":
         return {n: target_bone(root, n) for n in names}
     if skeleton == "reference":
-        sk = load_reference_bodies()
-        return {n: reference_bone(root, n, sk) for n in names}
+        if reference_bodies is None:
+            raise ValueError("the reference bones need the reference body table (reference_bodies)")
+        return {n: reference_bone(root, n, reference_bodies) for n in names}
     raise ValueError(f"skeleton must be one of {SKELETONS}")

@@ -30,13 +30,15 @@ from preprocessing.core.tables import Column, TableSchema, iter_rows, read_table
 from preprocessing.mocap import c3d_io, synthetic
 from preprocessing.mocap.markers import MARKER_NAMES
 from preprocessing.muscles.christophy import read_christophy_muscles
-from preprocessing.muscles.reference_skeleton import REFERENCE_BODIES_CSV, load_reference_bodies
+from preprocessing.muscles.reference_skeleton import load_reference_bodies
 from preprocessing.passive.fe_io import read_fe_part, read_fibre_file, read_node_file, read_node_set
 from preprocessing.passive.fibre_tables import read_stress_strain_table
 from preprocessing.passive.ligament_io import read_as_lig, read_mp_lig, read_uwmat
 from preprocessing.registration.landmarks import read_user_landmarks
 
 FE = Path("FE") / "LSS_20200529"
+#: the project data tables (passed to the readers; the packages never locate them)
+DATA = Path(__file__).resolve().parents[2] / "data"
 BOM = b"\xef\xbb\xbf"
 #: deterministic binary garbage with NUL bytes (what a mis-copied binary file looks like)
 GARBAGE = bytes((i * 37 + 11) % 256 for i in range(600))
@@ -172,7 +174,7 @@ def _load_obj(p, env):
 
 
 def _load_christophy(p, env):
-    ms = read_christophy_muscles(p, correct_sides=False)
+    ms = read_christophy_muscles(p, None, correct_sides=False)
     return tuple((f.name, f.max_force_N, f.optimal_fibre_length_m, f.tendon_slack_length_m, f.positions_m)
                  for f in ms.fascicles)
 
@@ -202,7 +204,7 @@ KINDS = {k.name: k for k in [
     Kind("fibre_table", "L45_CFTreeMap_mainMat.txt", _src("L45_CFTreeMap_mainMat.txt"), _load_fibre_table),
     Kind("obj", "L51FacL5r_i.obj", _src("FE/LSS_Facets/L51FacL5r_i.obj"), _load_obj),
     Kind("christophy", "ChristophyMuscle.txt", _christophy_head, _load_christophy),
-    Kind("ref_bodies", "christophy_reference_bodies.csv", lambda env: REFERENCE_BODIES_CSV.read_bytes(),
+    Kind("ref_bodies", "christophy_reference_bodies.csv", lambda env: (DATA / "christophy_reference_bodies.csv").read_bytes(),
          _load_bodies),
     Kind("sidecar", "subjects.csv", lambda env: (env["cohort"] / "subjects.csv").read_bytes(), _load_sidecar),
     Kind("landmarks", "reference_L3.csv", lambda env: LANDMARKS_L3.encode(), _load_landmarks),

@@ -15,6 +15,9 @@ from preprocessing.core.errors import LSSInputError
 from preprocessing.muscles.muscle_set import MuscleSet, PathPoint
 from preprocessing.muscles import reference_skeleton as rs
 
+#: the project's reference body table (the packages never locate it; the tests pass it)
+BODIES_CSV = Path(__file__).resolve().parents[2] / "data" / "christophy_reference_bodies.csv"
+
 TABLE2_RIGHT = {"QL": 18, "PM": 11, "MF": 25, "IT": 8, "IL": 4, "LT": 21, "LL": 5, "RA": 1, "IO": 6, "EO": 6,
                 "LD": 14}
 # point use per segment, both sides (measured on the file), reference segment names -> project names
@@ -29,7 +32,7 @@ def muscle_file(christophy_geometry: Path) -> Path:
 
 @pytest.fixture(scope="module")
 def ms(muscle_file: Path) -> MuscleSet:
-    return read_christophy_muscles(muscle_file)
+    return read_christophy_muscles(muscle_file, rs.load_reference_bodies(BODIES_CSV))
 
 
 def test_counts(ms):
@@ -74,13 +77,13 @@ def test_units_and_parameters(ms):
 
 
 def _world_z(ms, name):
-    sk = rs.load_reference_bodies()
+    sk = rs.load_reference_bodies(BODIES_CSV)
     f = ms[name]
     return np.array([p.position_m[2] + sk[p.body].translation_m[2] for p in f.points])
 
 
 def test_side_defects_detected_and_corrected(ms, muscle_file):
-    raw = read_christophy_muscles(muscle_file, correct_sides=False)
+    raw = read_christophy_muscles(muscle_file, None, correct_sides=False)
     # the file's defects: rect_abd_r/_l swapped, LTpT_T12_l a copy of LTpT_T12_r
     assert np.all(_world_z(raw, "rect_abd_r") < 0) and np.all(_world_z(raw, "rect_abd_l") > 0)
     assert np.allclose(raw["LTpT_T12_l"].positions_m, raw["LTpT_T12_r"].positions_m)
@@ -114,7 +117,7 @@ def test_reference_world_attachments_near_own_mesh(ms, christophy_geometry):
     mesh (median < 1 mm; 58 L4 points over both sides, 29 on the right)."""
     import trimesh
 
-    sk = rs.load_reference_bodies()
+    sk = rs.load_reference_bodies(BODIES_CSV)
     world = rs.muscles_to_reference_world(ms, sk)
     assert world.frame == "reference_world"
     b = sk["L4"]
@@ -136,7 +139,7 @@ def test_axis_change_and_reference_bodies(ms):
     assert np.allclose(rs.tgt_to_ref(q), p)
     # REF right (+z) becomes TGT right (-y); REF superior (+y) becomes TGT +z
     assert rs.ref_to_tgt([0, 0, 1])[1] == -1 and rs.ref_to_tgt([0, 1, 0])[2] == 1
-    sk = rs.load_reference_bodies()
+    sk = rs.load_reference_bodies(BODIES_CSV)
     assert np.allclose(sk["L1"].inertia_diag_tgt(), [0.01113, 0.0064, 0.01753])
     assert np.allclose(sk["thorax"].translation_m, [-0.104, 1.0412, 0.0])
     assert np.allclose(sk["humerus_l"].mesh_scale, 0.98)
@@ -182,7 +185,7 @@ def test_tolerant_to_blank_lines_and_spaces(tmp_path, muscle_file):
     noisy = []
     for t in lines:
         noisy += ["", "   ", t + "   "] if t.strip() else [t]
-    ms = read_christophy_muscles(_write(tmp_path, noisy), correct_sides=False)
+    ms = read_christophy_muscles(_write(tmp_path, noisy), None, correct_sides=False)
     assert ms.names == ("Ps_L1_VB_r", "Ps_L1_TP_r", "Ps_L1_L2_IVD_r")
 
 
@@ -203,7 +206,7 @@ def test_errors_name_file_and_line(tmp_path, muscle_file, mutate, match, line):
     mutate(lines)
     p = _write(tmp_path, lines)
     with pytest.raises(LSSInputError, match=match) as ei:
-        read_christophy_muscles(p, correct_sides=False)
+        read_christophy_muscles(p, None, correct_sides=False)
     assert ei.value.file == str(p) and ei.value.line == line and ei.value.expected
 
 
@@ -211,34 +214,34 @@ def test_missing_endmuscle_at_eof(tmp_path, muscle_file):
     lines = _first_blocks(muscle_file, 1)[:-1]
     p = _write(tmp_path, lines)
     with pytest.raises(LSSInputError, match="end of file inside muscle 'Ps_L1_VB_r'"):
-        read_christophy_muscles(p)
+        read_christophy_muscles(p, rs.load_reference_bodies(BODIES_CSV))
 
 
 def test_missing_keyword_and_bad_name(tmp_path, muscle_file):
     lines = _first_blocks(muscle_file, 1)
     p = _write(tmp_path, [t for t in lines if not t.startswith("fiberRatio")])
     with pytest.raises(LSSInputError, match="lacks \\['fiberRatio'\\]") as ei:
-        read_christophy_muscles(p, correct_sides=False)
+        read_christophy_muscles(p, None, correct_sides=False)
     assert ei.value.line == 25
     lines2 = list(lines)
     lines2[0] = "beginmuscle XX_L1_VB_r"
     with pytest.raises(LSSInputError, match="no known group prefix"):
-        read_christophy_muscles(_write(tmp_path, lines2), correct_sides=False)
+        read_christophy_muscles(_write(tmp_path, lines2), None, correct_sides=False)
     lines3 = list(lines)
     lines3[0] = "beginmuscle Ps_L1_VB"
     with pytest.raises(LSSInputError, match="no side suffix"):
-        read_christophy_muscles(_write(tmp_path, lines3), correct_sides=False)
+        read_christophy_muscles(_write(tmp_path, lines3), None, correct_sides=False)
 
 
 def test_uncorrectable_side_raises(tmp_path, muscle_file):
     lines = _first_blocks(muscle_file, 1)
     lines[0] = "beginmuscle Ps_L1_VB_l"   # right-side geometry with a left name and no partner
     with pytest.raises(LSSInputError, match="geometry lies on side R"):
-        read_christophy_muscles(_write(tmp_path, lines))
+        read_christophy_muscles(_write(tmp_path, lines), rs.load_reference_bodies(BODIES_CSV))
 
 
 def test_reference_bodies_csv_errors(tmp_path):
-    src = rs.REFERENCE_BODIES_CSV.read_text().split("\n")
+    src = BODIES_CSV.read_text().split("\n")
     bad = list(src)
     bad[2] = bad[2].replace("-0.1065", "minus")
     p = tmp_path / "bodies.csv"

@@ -391,12 +391,12 @@ def test_auxiliary_meshes_close_only_after_merging(vhp_geometry):
 # ------------------------------------------------------------------------------------------------
 # inventory (preprocessing/acquisition/inventory.py)
 # ------------------------------------------------------------------------------------------------
-def test_inventory(passive, vhp_geometry, christophy_geometry, tmp_path):
+def test_inventory(passive, vhp_geometry, christophy_geometry, reference_skeleton, tmp_path):
     import json
 
     from preprocessing.acquisition.inventory import build_inventory, write_inventory
 
-    inv = build_inventory(vhp_geometry, christophy_geometry, passive=passive)
+    inv = build_inventory(vhp_geometry, christophy_geometry, passive=passive, reference_bodies=reference_skeleton)
     t = inv["totals"]
     assert (t["disc_nodes"], t["disc_free_nodes"], t["hex8"], t["hex8_an"], t["hex8_np"]) == (10619, 7585, 8460,
                                                                                               4896, 3564)

@@ -137,11 +137,11 @@ def test_origin_recipes_synthetic():
 
 # --- real data ---------------------------------------------------------------------------------
 
-def _bbox_transforms(cg, vg):
+def _bbox_transforms(cg, vg, sk):
     from preprocessing.registration.bones import REGISTERED_BONES, reference_bone, target_bone
     out = {}
     for n in REGISTERED_BONES:
-        r, t = reference_bone(cg, n).mesh.vertices, target_bone(vg, n).mesh.vertices
+        r, t = reference_bone(cg, n, sk).mesh.vertices, target_bone(vg, n).mesh.vertices
         s = (t.max(0) - t.min(0)) / (r.max(0) - r.min(0))
         M = np.eye(4)
         M[:3, :3] = np.diag(s)
@@ -152,7 +152,7 @@ def _bbox_transforms(cg, vg):
 
 @pytest.fixture(scope="module")
 def built(christophy_geometry, vhp_geometry, reference_skeleton, auxiliary_bodies, ta_parameters):
-    T = _bbox_transforms(christophy_geometry, vhp_geometry)
+    T = _bbox_transforms(christophy_geometry, vhp_geometry, reference_skeleton)
     return mc.build_completed_model(christophy_geometry, vhp_geometry, T, reference_skeleton, auxiliary_bodies,
                                     ta_parameters, include_ta=True), T
 

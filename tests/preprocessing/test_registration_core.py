@@ -26,8 +26,8 @@ def target_bones(vhp_geometry):
 
 
 @pytest.fixture(scope="module")
-def reference_bones(christophy_geometry):
-    return load_bones("reference", christophy_geometry)
+def reference_bones(christophy_geometry, reference_skeleton):
+    return load_bones("reference", christophy_geometry, reference_skeleton)
 
 
 def _affine(rng):
@@ -133,13 +133,13 @@ def test_target_landmarks_match_reference_values_and_lssbase(target_bones):
         lmk.detect(target_bones["sacrum"].mesh, "sacrum")
 
 
-def test_vertebra_recipe_applies_to_thoracic(christophy_geometry):
+def test_vertebra_recipe_applies_to_thoracic(christophy_geometry, reference_skeleton):
     """The recipe machinery works on any vertebra, e.g. REF T12: VB_c within 1 mm of a reference value
     computed independently with the same recipe on ``thoracic12_s.obj`` (x0.87, LumbarSpineBaseDemo.java)."""
-    from preprocessing.muscles.reference_skeleton import load_reference_bodies, ref_to_tgt
+    from preprocessing.muscles.reference_skeleton import ref_to_tgt
     from preprocessing.registration.bones import load_obj
 
-    sk = load_reference_bodies()
+    sk = reference_skeleton
     m = load_obj(christophy_geometry / "thoracic12_s.obj")
     mesh = trimesh.Trimesh(ref_to_tgt(sk["thorax"].mesh_to_world(m.vertices)), m.faces, process=False)
     got = lmk.detect(mesh, "T12")
@@ -224,8 +224,9 @@ def stages(tmp_path_factory, resources):
     cfg = rg.RegistrationConfig(n_perturbations=1)
     record = resources / "reference_data.json"
     lm = {"reference": out / "landmarks_reference.csv", "target": out / "landmarks_target.csv"}
-    st.run_landmarks(record, lm, cfg)
-    st.run_landmark_repeatability(record, lm, out / "rep.csv", cfg, progress=False)
+    bodies = ROOT / "data" / "christophy_reference_bodies.csv"
+    st.run_landmarks(record, bodies, lm, cfg)
+    st.run_landmark_repeatability(record, bodies, lm, out / "rep.csv", cfg, progress=False)
     files = {"transforms": out / "transforms.json", "residuals": out / "res.csv",
              "landmark_residuals": out / "lres.csv", "affine_points": out / "aff.csv", "plots": out / "plots"}
     st.run_affine_registration(record, lm, out / "rep.csv", ROOT / "data" / "christophy_reference_bodies.csv", files, cfg)
@@ -255,14 +256,14 @@ def test_outputs_and_residuals(stages):
         assert (out / "plots" / f"{b}.png").stat().st_size > 10_000
 
 
-def test_segment_to_target_matches_points(stages, resources):
+def test_segment_to_target_matches_points(stages, resources, reference_skeleton):
     out, _ = stages
     from preprocessing.muscles.christophy import read_christophy_muscles
     from preprocessing.acquisition.reference_data import christophy_geometry
 
     tr = json.loads((out / "transforms.json").read_text())["bones"]
     pts = pd.read_csv(out / "registered_points.csv")
-    ms = read_christophy_muscles(christophy_geometry(resources) / "ChristophyMuscle.txt")
+    ms = read_christophy_muscles(christophy_geometry(resources) / "ChristophyMuscle.txt", reference_skeleton)
     f = ms["Ps_L3_TP_r"]
     row = pts[(pts["fascicle"] == "Ps_L3_TP_r") & (pts["point_index"] == 0)].iloc[0]
     M = np.array(tr["L3"]["segment_to_target"])

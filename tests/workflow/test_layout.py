@@ -67,13 +67,11 @@ def test_no_import_cycle_in_the_muscle_model():
             visit(m, [])
 
 
-@pytest.mark.parametrize("path", CHECKED + sorted((ROOT / "preprocessing" / "muscles").glob("*.py")),
+@pytest.mark.parametrize("path", CHECKED + sorted((ROOT / "preprocessing" / "muscles").glob("*.py"))
+                         + [ROOT / "preprocessing" / "registration" / "bones.py"],
                          ids=lambda p: str(p.relative_to(ROOT)))
 def test_packages_read_the_paths_they_are_given(path):
     text = path.read_text(encoding="utf-8")
-    if path.name == "reference_skeleton.py":
-        pytest.skip("the reference body table default is still used by preprocessing.muscles.christophy and "
-                    "preprocessing.registration.bones")
     assert not re.search(r"""["']data["']""", text), "a package must not locate data/ itself"
     assert "PROJECT_ROOT" not in text
 

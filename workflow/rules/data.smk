@@ -9,6 +9,9 @@ rule reference_data:
         record=REFERENCE_RECORD,
     params:
         mirror=config["reference_data"]["mirror"],
+        # the record lists every verified file with its hash (checked by each stage that reads resources/);
+        # a record of an older layout is rewritten (a changed parameter reruns the rule)
+        record_layout="verified_files",
     log:
         "logs/reference_data.log",
     benchmark:

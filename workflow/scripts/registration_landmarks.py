@@ -9,6 +9,6 @@ from analysis.stages.registration import run_landmarks  # noqa: E402
 from preprocessing.registration.affine import RegistrationConfig  # noqa: E402
 
 _logging.setup(snakemake)  # noqa: F821
-run_landmarks(snakemake.input.record,  # noqa: F821
+run_landmarks(snakemake.input.record, snakemake.input.reference_bodies,  # noqa: F821
               {"reference": snakemake.output.reference, "target": snakemake.output.target},  # noqa: F821
               RegistrationConfig.from_mapping(snakemake.params.cfg))  # noqa: F821

@@ -9,6 +9,6 @@ from analysis.stages.registration import run_landmark_repeatability  # noqa: E40
 from preprocessing.registration.affine import RegistrationConfig  # noqa: E402
 
 _logging.setup(snakemake)  # noqa: F821
-run_landmark_repeatability(snakemake.input.record,  # noqa: F821
+run_landmark_repeatability(snakemake.input.record, snakemake.input.reference_bodies,  # noqa: F821
                            {"reference": snakemake.input.reference, "target": snakemake.input.target},  # noqa: F821
                            snakemake.output.table, RegistrationConfig.from_mapping(snakemake.params.cfg))  # noqa: F821
