@@ -74,7 +74,7 @@ def _hex(path: Path, line: int, row, column: str, digits: int) -> str:
 def read_manifest(path: str | Path) -> list[ManifestEntry]:
     """Read and validate the manifest (:data:`MANIFEST_SCHEMA`); errors name the file, line and column."""
     path = Path(path)
-    entries = []
+    entries, lines = [], []
     for i, row in read_table(path, MANIFEST_SCHEMA):
         sha = _hex(path, i, row, "sha256", 64)
         commit = _hex(path, i, row, "commit", 40)
@@ -83,6 +83,12 @@ def read_manifest(path: str | Path) -> list[ManifestEntry]:
                                 expected="a relative path")
         entries.append(ManifestEntry(row["path"], row["dataset"], row["upstream_repo"], commit,
                                      row["upstream_path"], sha, row["bytes"], row["licence"], row["licence_file"]))
+        lines.append(i)
+    paths = {e.path for e in entries}
+    for i, e in zip(lines, entries):     # licence files travel with the data (this also catches a cut last row)
+        if e.licence_file not in paths:
+            raise LSSInputError(path, f"licence file {e.licence_file!r} is not a file of the manifest", line=i,
+                                location="column licence_file", expected="the path of a manifest row")
     return entries
 
 

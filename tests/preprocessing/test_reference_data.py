@@ -25,7 +25,7 @@ def _mini_manifest(tmp_path: Path, files: dict[str, bytes], corrupt: str | None 
             sha = "0" * 64
         rows.append({"path": rel, "dataset": "vhp_lss", "upstream_repo": "o/r", "commit": "a" * 40,
                      "upstream_path": rel, "sha256": sha, "bytes": len(content), "licence": "MIT",
-                     "licence_file": "vhp_lss/LICENSE"})
+                     "licence_file": next(iter(files))})   # a file of the manifest (as the real ones)
     manifest = tmp_path / "manifest.csv"
     with manifest.open("w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=rd.MANIFEST_COLUMNS)
@@ -130,3 +130,34 @@ def test_bad_manifest_line_is_named(tmp_path, field, value, expected):
 def test_resources_fixture_matches_manifest(resources, data_dir):
     for e in rd.read_manifest(data_dir / "reference_manifest.csv")[::25]:
         assert rd.sha256_of(resources / e.path) == e.sha256
+
+
+def test_changed_resource_after_its_verified_copy_names_file_and_both_hashes(tmp_path):
+    import json
+
+    manifest, mirror = _mini_manifest(tmp_path, {"vhp_lss/a.txt": b"alpha", "vhp_lss/sub/b.txt": b"beta\n"})
+    dest = tmp_path / "res"
+    rec = rd.obtain(dest=dest, mirror=mirror, manifest=manifest, progress=False)
+    record = dest / "reference_data.json"
+    record.write_text(json.dumps(rec))
+    assert rd.verify_record(record) == 2
+    want = hashlib.sha256(b"beta\n").hexdigest()
+    (dest / "vhp_lss/sub/b.txt").write_bytes(b"beta!\n")          # edited after the verified copy
+    with pytest.raises(ReferenceDataError) as ei:
+        rd.verify_record(record)
+    msg = str(ei.value)
+    assert ei.value.file == str(dest / "vhp_lss/sub/b.txt")
+    assert want in msg and hashlib.sha256(b"beta!\n").hexdigest() in msg and "changed" in msg
+    (dest / "vhp_lss/sub/b.txt").unlink()
+    with pytest.raises(ReferenceDataError, match="missing"):
+        rd.verify_record(record)
+    # restoring the copy (what the reference_data rule does) makes the folder valid again
+    rd.obtain(dest=dest, mirror=mirror, manifest=manifest, progress=False)
+    assert rd.verify_record(record) == 2
+    # a record without the file list (older layout) is not trusted
+    record.write_text(json.dumps({k: v for k, v in rec.items() if k != rd.RECORD_FILES}))
+    with pytest.raises(ReferenceDataError, match="verified_files"):
+        rd.verify_record(record)
+    record.write_text("{not json")
+    with pytest.raises(LSSInputError, match="line 1"):
+        rd.verify_record(record)

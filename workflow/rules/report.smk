@@ -5,6 +5,7 @@ rule report:
     input:
         unpack(report_stage_inputs),
         invivo=DATA["invivo"],
+        invivo_gaps=DATA["invivo_gaps"],
         # the report lists the unsourced entries of every project data table
         data_tables=sorted(str(p) for p in (PROJECT / "data").glob("*.csv")),
     output:

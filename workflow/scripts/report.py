@@ -9,5 +9,5 @@ from analysis.stages.report import run_report  # noqa: E402
 
 _logging.setup(snakemake)  # noqa: F821
 inp, params = snakemake.input, snakemake.params  # noqa: F821
-run_report({name: list(inp[name]) for name in params.stages if name in inp.keys()}, inp.invivo,
+run_report({name: list(inp[name]) for name in params.stages if name in inp.keys()}, inp.invivo, inp.invivo_gaps,
            snakemake.output.pdf, params.title, params.config)  # noqa: F821
