@@ -21,6 +21,10 @@ include: "workflow/rules/abdominal.smk"
 include: "workflow/rules/report.smk"
 
 
+onstart:
+    remove_stale_outputs()
+
+
 rule all:
     default_target: True
     input:

@@ -5,6 +5,7 @@
 from pathlib import Path
 
 from preprocessing.core.configuration import require_directories, validate_config
+from preprocessing.core.fileio import remove_stale_temporaries
 
 PROJECT = Path(workflow.basedir)
 SCHEMAS = PROJECT / "workflow" / "schemas"
@@ -31,6 +32,19 @@ DATA = {
     "invivo": project_path("data/invivo_reference.csv"),
     "invivo_gaps": project_path("data/invivo_gaps.csv"),
 }
+
+# Folders the workflow writes into (relative to the working directory).
+OUTPUT_FOLDERS = ("resources", "results", "logs", "benchmarks", str(Path(config["report"]["output"]).parent))
+
+
+def remove_stale_outputs():
+    """Remove the temporaries (``.<name>.<pid>.<random>.lss-tmp*``) that killed runs left in the output
+    folders; files of running processes and of any other name are kept (``fileio.remove_stale_temporaries``)."""
+    removed = [p for d in dict.fromkeys(OUTPUT_FOLDERS) for p in remove_stale_temporaries(d)]
+    if removed:
+        print(f"removed {len(removed)} stale temporary file(s) of interrupted runs: "
+              + ", ".join(str(p) for p in removed[:10]) + (" ..." if len(removed) > 10 else ""))
+
 
 # The record written by the reference-data rule; every stage that reads input files depends on it.
 REFERENCE_RECORD = "resources/reference_data.json"

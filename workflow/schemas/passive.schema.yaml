@@ -1,7 +1,6 @@
 $schema: "https://json-schema.org/draft/2020-12/schema"
 description: >
-  Section `passive:` of config/config.yaml: the passive hybrid FE-multibody L1-S1 model (issue 3;
-  docs/passive.md). SI units (N, N m, m, Pa).
+  Section `passive:` of config/config.yaml: the passive hybrid FE-multibody L1-S1 model (docs/passive.md). SI units (N, N m, m, Pa).
 type: object
 additionalProperties: false
 properties:
@@ -10,7 +9,7 @@ properties:
     exclusiveMinimum: 0
     maximum: 20
     default: 7.5
-    description: pure-moment magnitude of the ROM cases on L1 (spec §5.2)
+    description: pure-moment magnitude of the ROM cases on L1 (world-fixed wrench on the L1 vertebral-body COM frame, LSSBase.java; the upstream README gives 5.5-7.8 N m on L1)
   follower_N:
     type: number
     minimum: 0
@@ -20,7 +19,7 @@ properties:
   combined_modes:
     type: boolean
     default: true
-    description: also run the four combined modes of spec §6 (unverified assignment)
+    description: also run the four combined moment + follower-load modes of Dreischarf et al. 2014 (J Biomech 47:1757-1766; assignment per direction unverified)
   output_steps:
     type: integer
     minimum: 1
@@ -65,7 +64,7 @@ properties:
   facet_variant:
     enum: [v2_extruded, v1_legacy]
     default: v2_extruded
-    description: v2.0 extruded OBJ facets (spec §4.3.2) or the V1.x wedge meshes (§4.3.1)
+    description: extruded OBJ facets of upstream tag v2.0 (LSSBase.java) or the FE wedge meshes of tag V1.1 (FE/LSS_20200529/Lxx_FAC?_Lk.node/.elem)
   sdf_spacing_m:
     type: number
     minimum: 0.05e-3
