@@ -23,6 +23,7 @@ from analysis.figures.muscles import plot_figure1, plot_group_summary
 from preprocessing.acquisition.reference_data import christophy_geometry, verify_record, vhp_geometry
 from preprocessing.core import fileio
 from preprocessing.core.configuration import validated_section
+from preprocessing.core.errors import LSSInputError
 from preprocessing.muscle_model.auxiliary_bodies import load_auxiliary_bodies
 from preprocessing.muscle_model.completion import (WRAP_DIFFERENCE_REASON, CompletionOptions, build_completed_model,
                                                    load_transforms, symmetry_error_m)
@@ -111,7 +112,12 @@ def run_musculotendon_parameters(muscles_csv: str | Path, reference_lengths_csv:
     lref = pd.read_csv(reference_lengths_csv)
     lengths = dict(zip(lref["fascicle"].astype(str), lref["reference_musculotendon_length_m"].astype(float)))
     settings = settings.with_body_masses(load_body_masses(data["body_masses"]))
-    params = compute_parameters(muscles, lengths, settings, load_sarcomere_lengths(data["sarcomere"]))
+    sarcomere = load_sarcomere_lengths(data["sarcomere"])
+    missing = sorted({f.group for f in muscles} - set(sarcomere))
+    if missing:
+        raise LSSInputError(data["sarcomere"], f"no row for muscle group(s) {missing}",
+                            expected="one row per muscle group of the model")
+    params = compute_parameters(muscles, lengths, settings, sarcomere)
     write_muscle_table(muscles, params, out["table"], out["schema"])
     summary = group_summary_frame(muscles, params, any(f.group == "TA" for f in muscles))
     write_frame(summary, out["summary"])

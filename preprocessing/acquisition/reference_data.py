@@ -88,7 +88,8 @@ def read_manifest(path: str | Path) -> list[ManifestEntry]:
     for i, e in zip(lines, entries):     # licence files travel with the data (this also catches a cut last row)
         if e.licence_file not in paths:
             raise LSSInputError(path, f"licence file {e.licence_file!r} is not a file of the manifest", line=i,
-                                location="column licence_file", expected="the path of a manifest row")
+                                location="column licence_file",
+                                expected="the path of a manifest row (otherwise mistyped, or the file is cut)")
     return entries
 
 

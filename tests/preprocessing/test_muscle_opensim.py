@@ -21,7 +21,7 @@ pytestmark = pytest.mark.opensim
 
 def test_opensim_lengths(christophy_geometry, vhp_geometry, tmp_path, data_dir, reference_skeleton, auxiliary_bodies,
                          ta_parameters):
-    T = _bbox_transforms(christophy_geometry, vhp_geometry)
+    T = _bbox_transforms(christophy_geometry, vhp_geometry, reference_skeleton)
     full, thorax, lref, extras = mc.build_completed_model(christophy_geometry, vhp_geometry, T, reference_skeleton,
                                                           auxiliary_bodies, ta_parameters)
     params = mt.compute_parameters(full, lref, mt.MusculotendonSettings.from_mapping({}),

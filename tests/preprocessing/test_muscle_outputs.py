@@ -70,7 +70,7 @@ def test_settings_and_data_tables(data_dir):
 @pytest.fixture(scope="module")
 def model(christophy_geometry, vhp_geometry, tmp_path_factory, data_dir, reference_skeleton, auxiliary_bodies,
           ta_parameters):
-    T = _bbox_transforms(christophy_geometry, vhp_geometry)
+    T = _bbox_transforms(christophy_geometry, vhp_geometry, reference_skeleton)
     full, thorax, lref, extras = mc.build_completed_model(christophy_geometry, vhp_geometry, T, reference_skeleton,
                                                           auxiliary_bodies, ta_parameters)
     params = mt.compute_parameters(full, lref, mt.MusculotendonSettings.from_mapping({}),
@@ -165,12 +165,12 @@ def test_qa_frames(model, tmp_path, auxiliary_bodies):
     assert (tmp_path / "fig.png").stat().st_size > 10000 and (tmp_path / "sum.png").stat().st_size > 5000
 
 
-def test_stage_functions_end_to_end(resources, christophy_geometry, vhp_geometry, tmp_path, data_dir):
+def test_stage_functions_end_to_end(resources, christophy_geometry, vhp_geometry, tmp_path, data_dir, reference_skeleton):
     """The four stage entry points chained on files, as the Snakemake rules call them."""
     import pandas as pd
 
     from preprocessing.core.errors import LSSInputError
-    T = _bbox_transforms(christophy_geometry, vhp_geometry)
+    T = _bbox_transforms(christophy_geometry, vhp_geometry, reference_skeleton)
     (tmp_path / "transforms.json").write_text(json.dumps({"bones": {b: {"matrix": M.tolist()} for b, M in T.items()}}))
     reg = pd.DataFrame({"fascicle": ["Ps_L1_VB_r"], "point_index": [0], "body": ["L1"], "mapping_bone": ["L1"],
                         "x_m": [0.01], "y_m": [-0.02], "z_m": [0.19]})
