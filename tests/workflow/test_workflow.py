@@ -63,3 +63,32 @@ def test_test_configuration_runs_in_its_own_directory(tmp_path):
     assert "results/registration/transforms.json" in out and str(ROOT / "data" / "auxiliary_bodies.csv") in out
     assert f"{ROOT}/results" not in out
     assert out.count("rule synthetic_mocap") == 1 and "SYN02_axial_rotation.c3d" in out and "SYN03" not in out
+
+
+def test_workflow_start_removes_stale_temporaries_of_killed_runs(tmp_path):
+    """``onstart``: the temporaries a killed run left in the output folders are removed (their writer's pid
+    no longer runs); a temporary of a running process and any other file are kept."""
+    import os
+
+    import yaml
+
+    if not os.environ.get("LSS_REFERENCE_MIRROR"):
+        pytest.skip("LSS_REFERENCE_MIRROR not set: the reference_data rule would download")
+    cfg = yaml.safe_load((ROOT / ".test" / "config.yaml").read_text())
+    passive_schema = yaml.safe_load((ROOT / "workflow" / "schemas" / "passive.schema.yaml").read_text())
+    if "cases" not in passive_schema.get("properties", {}):
+        cfg["passive"].pop("cases", None)
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump(cfg))
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
+                          text=True).stdout.strip()                    # a pid that has ended
+    stale = tmp_path / "results" / "registration" / f".transforms.json.{dead}.k2j4x9.lss-tmp.json"
+    live = tmp_path / "results" / f".rom.csv.{os.getpid()}.q8w1e3.lss-tmp.csv"
+    other = tmp_path / "results" / "notes.lss-tmp.txt"
+    for p in (stale, live, other):
+        p.parent.mkdir(parents=True, exist_ok=True)
+        p.write_text("partial")
+    res = _snakemake("resources/reference_data.json", "--cores", "1", "--snakefile", str(ROOT / "Snakefile"),
+                     "--directory", str(tmp_path), "--configfile", str(tmp_path / "config.yaml"))
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert not stale.exists() and live.exists() and other.exists()
+    assert "removed 1 stale temporary file" in res.stdout + res.stderr
