@@ -660,7 +660,7 @@ def test_read_table_header(tmp_path, header, match):
         read_table(p, SCHEMA)
 
 
-# ``iter_rows`` (text cells; the muscle-model and manifest readers use it) gets the same decoding and
+# ``iter_rows`` (text cells, for readers that check the cells themselves) gets the same decoding and
 # structure checks: damaged copies of the real sarcomere table
 SARCOMERE = Path(__file__).resolve().parents[2] / "data" / "muscle_sarcomere_lengths.csv"
 SARC_COLUMNS = ("group", "sarcomere_length_um", "source")
