@@ -5,7 +5,8 @@
 ``run_osim_export``               -> OpenSim 4 model file
 ``run_muscle_figures``            -> Figure-1 views, per-group summary plot, wrap-contact table
 
-Every data table is read from the path the rule passes. Files and columns: ``docs/muscle_model.md``.
+Every data table is read from the path the rule passes; the reference data beside the record are checked
+against its hashes first. Files and columns: ``docs/muscle_model.md``.
 """
 from __future__ import annotations
 
@@ -19,9 +20,10 @@ import numpy as np
 import pandas as pd
 
 from analysis.figures.muscles import plot_figure1, plot_group_summary
-from preprocessing.acquisition.reference_data import christophy_geometry, vhp_geometry
+from preprocessing.acquisition.reference_data import christophy_geometry, verify_record, vhp_geometry
 from preprocessing.core import fileio
 from preprocessing.core.configuration import validated_section
+from preprocessing.core.errors import LSSInputError
 from preprocessing.muscle_model.auxiliary_bodies import load_auxiliary_bodies
 from preprocessing.muscle_model.completion import (WRAP_DIFFERENCE_REASON, CompletionOptions, build_completed_model,
                                                    load_transforms, symmetry_error_m)
@@ -60,6 +62,7 @@ def run_muscle_completion(record: str | Path, registered_csv: str | Path, transf
     project tables {"reference_bodies", "auxiliary", "transversus"}; ``out`` keys: muscles,
     reference_lengths, thorax_mesh, thorax_transform, body_masses, report."""
     t0 = time.perf_counter()
+    verify_record(record)
     root = Path(record).parent
     skeleton = load_reference_bodies(data["reference_bodies"])
     registered = pd.read_csv(registered_csv)
@@ -109,7 +112,12 @@ def run_musculotendon_parameters(muscles_csv: str | Path, reference_lengths_csv:
     lref = pd.read_csv(reference_lengths_csv)
     lengths = dict(zip(lref["fascicle"].astype(str), lref["reference_musculotendon_length_m"].astype(float)))
     settings = settings.with_body_masses(load_body_masses(data["body_masses"]))
-    params = compute_parameters(muscles, lengths, settings, load_sarcomere_lengths(data["sarcomere"]))
+    sarcomere = load_sarcomere_lengths(data["sarcomere"])
+    missing = sorted({f.group for f in muscles} - set(sarcomere))
+    if missing:
+        raise LSSInputError(data["sarcomere"], f"no row for muscle group(s) {missing}",
+                            expected="one row per muscle group of the model")
+    params = compute_parameters(muscles, lengths, settings, sarcomere)
     write_muscle_table(muscles, params, out["table"], out["schema"])
     summary = group_summary_frame(muscles, params, any(f.group == "TA" for f in muscles))
     write_frame(summary, out["summary"])
@@ -131,6 +139,7 @@ def run_muscle_figures(table_csv: str | Path, record: str | Path, thorax_obj: st
     """QA figures; ``out`` keys: figure1 (PNG), summary_plot (PNG), wrap_contact (CSV)."""
     muscles, params = read_muscle_table(table_csv)
     aux = load_auxiliary_bodies(auxiliary_csv)
+    verify_record(record)
     vg = vhp_geometry(Path(record).parent)
     bones = {n: target_bone(vg, n).mesh.vertices for n in REGISTERED_BONES}
     bones["thorax"] = load_obj(thorax_obj).vertices
