@@ -281,12 +281,12 @@ def stage_status(stage_files: Mapping[str, Iterable[str]]) -> pd.DataFrame:
 
 
 def build_report(output: str | Path, stage_files: Mapping[str, Iterable[str]], invivo_csv: str | Path,
-                 title: str, config: Mapping | None = None, root: str | Path = ".") -> Path:
+                 title: str, config: Mapping | None = None, root: str | Path = ".",
+                 gaps_csv: str | Path | None = None) -> Path:
     """Write the PDF report atomically and return its path."""
     root = Path(root)
     status = stage_status(stage_files)
     invivo = pd.read_csv(invivo_csv)
-    gaps_csv = Path(invivo_csv).with_name("invivo_gaps.csv")
     with atomic_path(output) as tmp, PdfPages(tmp) as pdf:
         now = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
         intro = [
@@ -316,7 +316,7 @@ def build_report(output: str | Path, stage_files: Mapping[str, Iterable[str]], i
         _table_pages(pdf, "In vivo comparison data (sourced values)", invivo,
                      note="Model values for these load cases need the active model (section 2.6), which is not "
                           "built yet: no comparison is shown rather than an invented one.")
-        if gaps_csv.is_file():
+        if gaps_csv is not None:
             _table_pages(pdf, "Known gaps in the in vivo data", pd.read_csv(gaps_csv))
         unsourced = unsourced_parameters(Path(invivo_csv).parent)
         if len(unsourced):

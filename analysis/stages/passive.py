@@ -31,6 +31,8 @@ log = logging.getLogger(__name__)
 
 
 def _geometry(record: str | Path) -> Path:
+    """The verified passive-model geometry: every file of the record is checked against its hash first."""
+    reference_data.verify_record(record)
     return reference_data.vhp_geometry(Path(record).parent)
 
 

@@ -16,11 +16,9 @@ def run_report(stage_files: Mapping[str, Iterable[str]], invivo_csv: str | Path,
     """The report from the files of every stage (report section -> files), the in vivo tables and the config.
 
     Both in vivo tables are validated first (schema of :mod:`preprocessing.acquisition.invivo`: errors name
-    file, line and column); the gap table is the one beside ``invivo_csv``, where the report reads it."""
+    file, line and column)."""
     load_invivo_reference(invivo_csv)
-    if Path(invivo_gaps_csv).resolve() != Path(invivo_csv).resolve().with_name("invivo_gaps.csv"):
-        raise ValueError(f"the report reads the gap table beside {invivo_csv}, not {invivo_gaps_csv}")
     load_invivo_gaps(invivo_gaps_csv)
-    out = build_report(pdf, stage_files, invivo_csv, title=title, config=dict(config))
+    out = build_report(pdf, stage_files, invivo_csv, title=title, config=dict(config), gaps_csv=invivo_gaps_csv)
     log.info("report written to %s", out)
     return out

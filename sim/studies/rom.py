@@ -26,6 +26,7 @@ import pandas as pd
 
 from preprocessing.core.errors import LSSInputError
 from preprocessing.core.fileio import atomic_path
+from preprocessing.core.signals import terminate_pool_on_sigterm
 from sim.bodies.multibody import kinematics
 from sim.forces.elements import StepInputs
 from sim.forces.loads import LoadCase, moment_in_load_frame
@@ -165,7 +166,8 @@ def run_rom(model, ref_state: State, cases, opts: SolverOptions, n_output: int =
             progress(c)
     if workers > 1 and len(cases) > 1:
         with multiprocessing.get_context("fork").Pool(min(workers, len(cases)), initializer=_init_worker,
-                                                      initargs=(runner,)) as pool:
+                                                      initargs=(runner,)) as pool, \
+                terminate_pool_on_sigterm(pool):             # a SIGTERM to the stage ends its workers too
             for c, r in zip(cases, pool.imap(_worker_case, cases)):
                 rows += r
                 log.info("ROM case %s done (%d rows)", c.name, len(r))
