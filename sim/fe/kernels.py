@@ -13,10 +13,10 @@ The formulation (invariant basis, push-forward vectors y_p, mean dilatation) is 
   model's CSR pattern (row min(r, c), column max(r, c): the upper slot the numpy assembly operator
   fills). The lower slots are copied from the upper ones (``model.lower_slots``/``lower_src``), so K
   is bitwise symmetric as in the numpy path.
-* :func:`evaluate_compiled(model, x, tangent=True, *, plan=None, parallel=False)`; without ``plan`` it
-  is built for this call (≈ 25 ms per disc: pass a kept plan in hot loops).
-  ``parallel=True`` evaluates elements with ``prange`` into per-element buffers and scatters them
-  serially afterwards (numba's threading layer; the thread count is numba's, ``NUMBA_NUM_THREADS``).
+* :func:`evaluate_compiled(model, x, tangent=True, *, plan=None)`; without ``plan`` it is built for
+  this call (≈ 25 ms per disc: pass a kept plan in hot loops). Serial: a ``prange`` variant (elements
+  into per-element buffers, serial scatter) was measured 3–10× *slower* on this shared 2-core
+  machine (load ≈ 4) and multiplied the compile time, so it is not kept.
 
 Compilation: every kernel is ``@njit(cache=True)``; numba writes the machine code next to this file
 (``sim/fe/__pycache__/kernels.*.nbi/.nbc``), keyed by the source file and the argument types, so only
@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
-from numba import njit, prange
+from numba import njit
 
 from sim.fe.assembly import SolidModel, SolidResult
 from sim.fe.materials import MooneyRivlin, NeoHookean, Yeoh
@@ -114,7 +114,7 @@ def compile_plan(model: SolidModel) -> CompiledPlan:
 # ------------------------------------------------------------------------------------------------
 # one element
 # ------------------------------------------------------------------------------------------------
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _material(code, par, J, I1, I2, out):
     """Energy density and coefficients β (3), M (3×3), s_I, s_c (docs/fe.md §2) into ``out`` (16,):
     out[0] = W, out[1:4] = β, out[4:13] = M row-major, out[13] = s_I, out[14] = s_c."""
@@ -165,7 +165,7 @@ def _material(code, par, J, I1, I2, out):
     out[14] = 4.0 / 3.0 * p1 * I1b + 8.0 / 3.0 * p2 * I2b
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _element(e, x, conn, dNdX, wdetJ0, V0, bulk, code, par, md, tangent,
              F, cof, Jg, bF, yg, fe, Y1, Z1, Ys, Zs, KT, BG, coef, J_out, sig_out):
     """Element e: energy, internal force ``fe`` (3k, dof order i*k + a) and, with ``tangent``, the
@@ -394,7 +394,7 @@ def _scratch(ng, k):
 
 
 @njit(cache=True)
-def _evaluate_serial(x, conn, dNdX, wdetJ0, V0, bulk, material_index, code, par, md, tangent, slots,
+def _evaluate(x, conn, dNdX, wdetJ0, V0, bulk, material_index, code, par, md, tangent, slots,
                      n_dofs, nnz, lower_slots, lower_src):
     ne, ng = wdetJ0.shape
     k = conn.shape[1]
@@ -436,62 +436,10 @@ def _evaluate_serial(x, conn, dNdX, wdetJ0, V0, bulk, material_index, code, par,
     return energy, f, data, J_out, J_bar, pres, sig, inverted
 
 
-@njit(cache=True, parallel=True)
-def _evaluate_parallel(x, conn, dNdX, wdetJ0, V0, bulk, material_index, code, par, md, tangent, slots,
-                       n_dofs, nnz, lower_slots, lower_src):
-    ne, ng = wdetJ0.shape
-    k = conn.shape[1]
-    m3 = 3 * k
-    nup = m3 * (m3 + 1) // 2
-    J_out = np.empty((ne, ng))
-    sig = np.empty((ne, ng))
-    J_bar = np.empty(ne)
-    pres = np.empty(ne)
-    en_e = np.zeros(ne)
-    inverted = np.zeros(ne, np.bool_)
-    fe_all = np.empty((ne, m3))
-    Ke_all = np.empty((ne if tangent else 0, nup))
-    nchunk = 16
-    for c in prange(nchunk):
-        F, cof, Jg, bF, yg, fe, Y1, Z1, Ys, Zs, KT, BG, coef, Ke = _scratch(ng, k)
-        for e in range(c * ne // nchunk, (c + 1) * ne // nchunk):
-            mi = material_index[e]
-            en, jb, pr, inv, n1, n2 = _element(e, x, conn, dNdX, wdetJ0, V0, bulk, code[mi], par[mi], md,
-                                               tangent, F, cof, Jg, bF, yg, fe, Y1, Z1, Ys, Zs, KT, BG, coef,
-                                               J_out, sig)
-            J_bar[e] = jb
-            pres[e] = pr
-            inverted[e] = inv
-            en_e[e] = en
-            for q in range(m3):
-                fe_all[e, q] = fe[q]
-            if tangent and not inv:
-                _element_matrix(k, code[mi] == 1, n1, n2, Y1, Z1, Ys, Zs, KT, BG, Ke_all[e])
-    f = np.zeros(n_dofs)
-    data = np.zeros(nnz if tangent else 0)
-    any_inv = inverted.any()
-    energy = 0.0
-    if not any_inv:
-        for e in range(ne):
-            energy += en_e[e]
-            for i in range(3):
-                for a in range(k):
-                    f[3 * conn[e, a] + i] += fe_all[e, i * k + a]
-            if tangent:
-                for t in range(nup):
-                    data[slots[e, t]] += Ke_all[e, t]
-        if tangent:
-            for q in range(lower_slots.size):
-                data[lower_slots[q]] = data[lower_src[q]]
-    return energy, f, data, J_out, J_bar, pres, sig, inverted
-
-
-def evaluate_compiled(model: SolidModel, x, tangent: bool = True, *, plan: CompiledPlan | None = None,
-                      parallel: bool = False) -> SolidResult:
+def evaluate_compiled(model: SolidModel, x, tangent: bool = True, *, plan: CompiledPlan | None = None) -> SolidResult:
     """Compiled equivalent of :func:`sim.fe.assembly.evaluate` (same :class:`SolidResult`, same K pattern).
 
-    ``plan``: :func:`compile_plan(model)` kept by the caller (built here if None). ``parallel``: prange
-    over elements (see module docstring); the result does not depend on it beyond round-off.
+    ``plan``: :func:`compile_plan(model)` kept by the caller (built here if None).
     """
     x = np.asarray(x, dtype=float)
     if x.shape != model.X.shape:
@@ -502,8 +450,7 @@ def evaluate_compiled(model: SolidModel, x, tangent: bool = True, *, plan: Compi
         plan = compile_plan(model)
     elif plan.n_elements != model.n_elements or plan.nnz != model.nnz:
         raise ValueError("plan was built for another model")
-    kern = _evaluate_parallel if parallel else _evaluate_serial
-    energy, f, data, J, J_bar, pres, sig, inv = kern(
+    energy, f, data, J, J_bar, pres, sig, inv = _evaluate(
         np.ascontiguousarray(x), model.conn, model.dNdX, model.wdetJ0, model.V0, model.bulk, model.material_index,
         plan.mat_code, plan.mat_par, plan.mean_dilatation, bool(tangent), plan.slots, model.n_dofs, model.nnz,
         model.lower_slots, model.lower_src)
