@@ -10,9 +10,11 @@ ligament pre-tension) with the 7.5 N m flexion + 500 N follower load at λ = 0.5
   minimum and process CPU time;
 * numba compile time (first call in a fresh process with an empty cache directory) vs a cached first
   call (second fresh process, same cache directory) vs a warm call;
-* all strand sets (``sim.forces.springs.evaluate_strands``), to see whether they matter;
+* all strand sets: ``sim.forces.springs.evaluate_strands`` vs ``sim.forces.strand_kernels.evaluate_strands_compiled``;
 * the whole assembly (``sim.solver.newton.assemble``, numpy FE) and the projected assembly with the
   compiled FE (assembly − Σ numpy FE + Σ compiled FE, each measured here);
+* implicit backward-Euler steps (numpy path, measured) and the same step projected with the compiled
+  FE/strands and CHOLMOD solves (measured step − assemblies × measured savings − solves × measured savings);
 * per block K_ff and each factorisation back end of ``sim.solver.sparse``: symbolic analysis, numeric
   factorisation, Z = K_ff⁻¹K_fr (12 columns), one right-hand side, fill, peak RSS, RSS growth over 20
   repeated factorisations, and ‖K − Kᵀ‖/‖K‖; today's ``sim.solver.newton.factorise`` for comparison.
@@ -40,6 +42,7 @@ from sim.fe.assembly import evaluate
 from sim.fe.kernels import compile_plan, evaluate_compiled
 from sim.forces.loads import LoadCase, load_scales, moment_in_load_frame
 from sim.forces.springs import evaluate_strands
+from sim.forces.strand_kernels import evaluate_strands_compiled
 from sim.model.spine import SpineOptions, build_spine_model
 from sim.solver import newton as solver
 from sim.solver.sparse import BACKENDS, SymmetricSolver, availability
@@ -147,11 +150,15 @@ def strand_figures(model, asm, load, lam, repeat: int) -> dict:
     sets = [(s, ev.X) for blk, ev in zip(model.blocks, asm.blocks) for s in blk.strands]
     scales = load_scales(load, lam)
 
-    def run(tan):
+    def run(fn, tan):
         for s, X in sets:
-            evaluate_strands(s, X, tangent=tan, scale=scales.get(s.name, 1.0))
-    return {"strand_sets": len(sets), "strands": int(sum(s.n for s, _ in sets)),
-            "residual": _time(lambda: run(False), repeat), "tangent": _time(lambda: run(True), repeat)}
+            fn(s, X, tangent=tan, scale=scales.get(s.name, 1.0))
+    run(evaluate_strands_compiled, True)
+    out = {"strand_sets": len(sets), "strands": int(sum(s.n for s, _ in sets))}
+    for tan, key in ((False, "residual"), (True, "tangent")):
+        out[f"numpy_{key}"] = _time(lambda: run(evaluate_strands, tan), repeat)
+        out[f"compiled_{key}"] = _time(lambda: run(evaluate_strands_compiled, tan), repeat)
+    return out
 
 
 def factorisation_figures(model, asm, repeat: int, leak_repeats: int) -> dict:
@@ -192,6 +199,19 @@ def factorisation_figures(model, asm, repeat: int, leak_repeats: int) -> dict:
     return out
 
 
+def implicit_figures(model, ref, load, steps: int = 5, h: float = 0.01) -> dict:
+    """Backward-Euler steps along the λ = k/500 ramp from the reference state (numpy FE, SuperLU), with
+    the assemblies / factorisations / condensed solves each step made (``state.stats`` differences)."""
+    st = solver.clone_state(ref)
+    rows = []
+    for k in range(1, steps + 1):
+        before = dict(st.stats)
+        info = solver.implicit_step(model, st, load, k / 500.0, h, solver.SolverOptions())
+        rows.append({"seconds": info.seconds, "iterations": info.iterations,
+                     **{key: st.stats[key] - before.get(key, 0) for key in ("assemblies", "factorisations", "solves")}})
+    return {"h_s": h, "steps": rows}
+
+
 def run(geometry: str | Path, sdf_cache: str | None, repeat: int = 5, leak_repeats: int = 20,
         compile_probe: bool = True) -> dict:
     out: dict = {"load_average_start": list(os.getloadavg()), "cpus": os.cpu_count()}
@@ -225,6 +245,7 @@ def run(geometry: str | Path, sdf_cache: str | None, repeat: int = 5, leak_repea
     fac = solver.factorise(model, asm, st)
     out["solve_condensed_newton"] = _time(lambda: solver.solve_condensed(model, asm, fac, st), repeat)
     out["factorisation"] = factorisation_figures(model, asm, repeat, leak_repeats)
+    out["implicit_steps"] = implicit_figures(model, ref, load)
     out["load_average_end"] = list(os.getloadavg())
     out["peak_rss_MB"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     out["summary"] = summary(out)
@@ -257,6 +278,16 @@ def summary(out: dict) -> dict:
                     "max_rss_growth_MB": float(max(r[be][k] for r in fb for k in r[be] if k.startswith("rss_growth")))}
     s["factorisation"] = fact
     s["factorise_newton_s"] = out["factorise_newton"]["min_s"]
+    reuse = [r for r in out["implicit_steps"]["steps"][1:] if r["factorisations"] == 0]
+    if reuse and "cholmod" in fact:
+        t = float(np.mean([r["seconds"] for r in reuse]))
+        n_asm = float(np.mean([r["assemblies"] for r in reuse]))
+        n_sol = float(np.mean([r["solves"] for r in reuse]))
+        d_fe = s["fe_all_residual_s"]["numpy"] - s["fe_all_residual_s"]["compiled"]
+        d_st = out["strands"]["numpy_residual"]["min_s"] - out["strands"]["compiled_residual"]["min_s"]
+        d_so = fact["superlu"]["solve_1_all_blocks_s"] - fact["cholmod"]["solve_1_all_blocks_s"]
+        s["implicit_step_reuse_s"] = {"numpy_measured": t, "assemblies_per_step": n_asm, "solves_per_step": n_sol,
+                                      "compiled_cholmod_projected": t - n_asm * (d_fe + d_st) - n_sol * d_so}
     s["solve_condensed_newton_s"] = out["solve_condensed_newton"]["min_s"]
     return s
 
@@ -292,14 +323,21 @@ def main(argv=None) -> int:
               f"{asm['compiled_projected'] * 1e3:8.1f}ms {asm['numpy'] / asm['compiled_projected']:7.2f}"
               f"   (non-FE part {asm['non_fe_part'] * 1e3:.1f} ms)")
     st = res["strands"]
-    print(f"strands ({st['strands']} in {st['strand_sets']} sets): residual {st['residual']['min_s'] * 1e3:.1f} ms, "
-          f"tangent {st['tangent']['min_s'] * 1e3:.1f} ms")
+    for key in ("residual", "tangent"):
+        n, c = st[f"numpy_{key}"]["min_s"], st[f"compiled_{key}"]["min_s"]
+        print(f"{'strands (' + str(st['strands']) + ' in ' + str(st['strand_sets']) + ' sets), ' + key:44s} "
+              f"{n * 1e3:8.1f}ms {c * 1e3:8.1f}ms {n / c:7.2f}")
     print(f"factorise (newton, SuperLU + Schur) {s['factorise_newton_s']:.3f} s; condensed solve "
           f"{s['solve_condensed_newton_s'] * 1e3:.1f} ms")
     for be, f in s["factorisation"].items():
         print(f"  {be:18s} factorise + Z, all blocks {f['factorise_plus_Z_s']:.3f} s (analysis once {f['analyse_s']:.2f} s), "
               f"1 rhs all blocks {f['solve_1_all_blocks_s'] * 1e3:.1f} ms, nnz(factor) discs {f['nnz_factor_discs']}, "
               f"RSS growth over 20 factorisations <= {f['max_rss_growth_MB']:.1f} MB")
+    if "implicit_step_reuse_s" in s:
+        im = s["implicit_step_reuse_s"]
+        print(f"{'implicit step, reused factors (new: projected)':44s} {im['numpy_measured'] * 1e3:8.1f}ms "
+              f"{im['compiled_cholmod_projected'] * 1e3:8.1f}ms {im['numpy_measured'] / im['compiled_cholmod_projected']:7.2f}"
+              f"   ({im['assemblies_per_step']:.1f} residual assemblies, {im['solves_per_step']:.1f} solves per step)")
     if a.out:
         write_json(a.out, res)
     return 0

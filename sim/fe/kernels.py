@@ -18,10 +18,14 @@ The formulation (invariant basis, push-forward vectors y_p, mean dilatation) is 
   into per-element buffers, serial scatter) was measured 3–10× *slower* on this shared 2-core
   machine (load ≈ 4) and multiplied the compile time, so it is not kept.
 
-Compilation: every kernel is ``@njit(cache=True)``; numba writes the machine code next to this file
-(``sim/fe/__pycache__/kernels.*.nbi/.nbc``), keyed by the source file and the argument types, so only
-the first call in a fresh checkout compiles (a few seconds, measured in ``sim.benchmarks.kernels``).
-There is no other state: no module-level caches, no environment variables read here.
+Compilation: every kernel is ``@njit(cache=True, nogil=True, error_model="numpy")``. numba writes the
+machine code next to this file (``sim/fe/__pycache__/kernels.*.nbi/.nbc``; ``NUMBA_CACHE_DIR`` moves
+it), keyed by the source file (path, modification time) and the argument types, so only the first call
+in a fresh checkout compiles: 13–22 s on this shared 2-core machine, 0.3 s to load from the cache
+(measured by ``sim.benchmarks.kernels``). No other state: no module-level caches, no environment
+variables read here. ``nogil``: blocks may be evaluated from several threads (measured: no gain on this
+loaded 2-core machine). ``error_model="numpy"``: no ZeroDivisionError checks inside the loops (every
+division is by J > 0, V0 > 0 or a Gauss weight; inverted elements are caught before the material law).
 """
 from __future__ import annotations
 
@@ -65,7 +69,7 @@ def _materials(materials) -> tuple[np.ndarray, np.ndarray]:
     return code, par
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _slot_map(conn, indptr, indices):
     """CSR data slot of the upper element entries [m, n] (m <= n, dof m = i*k + a -> 3*conn[a] + i)."""
     ne, k = conn.shape
@@ -114,7 +118,7 @@ def compile_plan(model: SolidModel) -> CompiledPlan:
 # ------------------------------------------------------------------------------------------------
 # one element
 # ------------------------------------------------------------------------------------------------
-@njit(cache=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _material(code, par, J, I1, I2, out):
     """Energy density and coefficients β (3), M (3×3), s_I, s_c (docs/fe.md §2) into ``out`` (16,):
     out[0] = W, out[1:4] = β, out[4:13] = M row-major, out[13] = s_I, out[14] = s_c."""
@@ -165,7 +169,7 @@ def _material(code, par, J, I1, I2, out):
     out[14] = 4.0 / 3.0 * p1 * I1b + 8.0 / 3.0 * p2 * I2b
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _element(e, x, conn, dNdX, wdetJ0, V0, bulk, code, par, md, tangent,
              F, cof, Jg, bF, yg, fe, Y1, Z1, Ys, Zs, KT, BG, coef, J_out, sig_out):
     """Element e: energy, internal force ``fe`` (3k, dof order i*k + a) and, with ``tangent``, the
@@ -178,12 +182,15 @@ def _element(e, x, conn, dNdX, wdetJ0, V0, bulk, code, par, md, tangent,
     m3 = 3 * k
     inv = False
     V = 0.0
+    for a in range(k):                        # element coordinates, held in fe (zeroed before use below)
+        for i in range(3):
+            fe[i * k + a] = x[conn[e, a], i]
     for g in range(ng):
         for i in range(3):
             for jj in range(3):
                 s = 0.0
                 for a in range(k):
-                    s += x[conn[e, a], i] * dNdX[e, g, a, jj]
+                    s += fe[i * k + a] * dNdX[e, g, a, jj]
                 F[g, i, jj] = s
         for row in range(3):
             u = (row + 1) % 3
@@ -362,7 +369,7 @@ def _element(e, x, conn, dNdX, wdetJ0, V0, bulk, code, par, md, tangent,
     return energy, J_bar, pressure, False, n1, ng * ns
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _element_matrix(k, mr, n1, n2, Y1, Z1, Ys, Zs, KT, BG, out):
     """Upper triangle (row-major, m <= n) of the element stiffness from the factors of :func:`_element`
     into ``out`` (3k(3k+1)/2,). The two dense products go to BLAS (numba's ``@``)."""
@@ -385,7 +392,7 @@ def _element_matrix(k, mr, n1, n2, Y1, Z1, Ys, Zs, KT, BG, out):
                     t += 1
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _scratch(ng, k):
     m3 = 3 * k
     return (np.empty((ng, 3, 3)), np.empty((ng, 3, 3)), np.empty(ng), np.zeros((3, 3)), np.zeros((3, m3)),
@@ -393,7 +400,7 @@ def _scratch(ng, k):
             np.zeros((ng * 2, m3)), np.empty((k, k)), np.empty((6, k, k)), np.empty(16), np.empty(m3 * (m3 + 1) // 2))
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _evaluate(x, conn, dNdX, wdetJ0, V0, bulk, material_index, code, par, md, tangent, slots,
                      n_dofs, nnz, lower_slots, lower_src):
     ne, ng = wdetJ0.shape
