@@ -134,7 +134,12 @@ def fe_figures(model, asm, repeat: int) -> dict:
         rn, rc = evaluate(solid, x, True), evaluate_compiled(solid, x, True, plan=plan)
         row = {"block": blk.name, "cell_type": solid.cell_type, "elements": solid.n_elements,
                "K_rel_diff": float(abs(rn.K - rc.K).max() / abs(rn.K).max()),
-               "f_rel_diff": float(np.abs(rn.f_int - rc.f_int).max() / np.abs(rn.f_int).max())}
+               "f_rel_diff": float(np.abs(rn.f_int - rc.f_int).max() / np.abs(rn.f_int).max()),
+               # the same difference relative to the force scale of 100 % strain (max|K| × mean element
+               # size): near-stress-free blocks (facets at the reference state) have tiny f_int made of
+               # cancelling O(μ h²) terms, so the first figure measures their conditioning, not the kernel
+               "f_diff_rel_unit_strain_force": float(np.abs(rn.f_int - rc.f_int).max() / (
+                   abs(rn.K).max() * np.ptp(solid.X[solid.conn], axis=1).max(axis=1).mean()))}
         for tan, key in ((False, "residual"), (True, "tangent")):
             row[f"numpy_{key}"] = _time(lambda: evaluate(solid, x, tan), repeat)
             row[f"compiled_{key}"] = _time(lambda: evaluate_compiled(solid, x, tan, plan=plan), repeat)
