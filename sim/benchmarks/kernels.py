@@ -15,6 +15,7 @@ ligament pre-tension) with the 7.5 N m flexion + 500 N follower load at λ = 0.5
   compiled FE (assembly − Σ numpy FE + Σ compiled FE, each measured here);
 * implicit backward-Euler steps (numpy path, measured) and the same step projected with the compiled
   FE/strands and CHOLMOD solves (measured step − assemblies × measured savings − solves × measured savings);
+* K_ff out of each disc's FE stiffness: scipy fancy indexing vs a gather into a fixed pattern;
 * per block K_ff and each factorisation back end of ``sim.solver.sparse``: symbolic analysis, numeric
   factorisation, Z = K_ff⁻¹K_fr (12 columns), one right-hand side, fill, peak RSS, RSS growth over 20
   repeated factorisations, and ‖K − Kᵀ‖/‖K‖; today's ``sim.solver.newton.factorise`` for comparison.
@@ -166,6 +167,29 @@ def strand_figures(model, asm, load, lam, repeat: int) -> dict:
     return out
 
 
+def extraction_figures(model, asm, repeat: int) -> dict:
+    """K_ff out of a disc's FE stiffness: scipy fancy indexing ``K[fd][:, fd]`` (as the block assembly
+    does today) vs one ``take`` through a gather map into a fixed CSR structure (computed once here)."""
+    rows = []
+    for blk, ev in zip(model.blocks, asm.blocks):
+        if blk.solid is None or blk.solid.cell_type != "hex8":
+            continue
+        K = ev.solid.K
+        free = blk.free[blk.free < blk.n_fe]
+        fd = (3 * free[:, None] + np.arange(3)).ravel()
+        coded = sp.csr_matrix((np.arange(1, K.nnz + 1, dtype=float), K.indices, K.indptr), shape=K.shape)
+        sub = coded[fd][:, fd].tocsr()
+        gather = sub.data.astype(np.int64) - 1
+        ref = K[fd][:, fd].tocsr()
+        fixed = sp.csr_matrix((K.data[gather], sub.indices, sub.indptr), shape=sub.shape)
+        assert abs(fixed - ref).max() == 0.0
+        rows.append({"block": blk.name, "n_free_dofs": int(fd.size), "nnz": int(sub.nnz),
+                     "fancy_index": _time(lambda: K[fd][:, fd].tocsr(), repeat),
+                     "gather": _time(lambda: sp.csr_matrix((K.data[gather], sub.indices, sub.indptr),
+                                                           shape=sub.shape), repeat)})
+    return {"blocks": rows}
+
+
 def factorisation_figures(model, asm, repeat: int, leak_repeats: int) -> dict:
     avail = availability()
     blocks = [(blk, ev) for blk, ev in zip(model.blocks, asm.blocks) if blk.n_free]
@@ -245,6 +269,7 @@ def run(geometry: str | Path, sdf_cache: str | None, repeat: int = 5, leak_repea
         rest = out["assemble_numpy"][key]["min_s"] - _sum(rows, f"numpy_{key}")
         proj[key] = {"non_fe_part_s": rest, "compiled_s": rest + _sum(rows, f"compiled_{key}")}
     out["assemble_projected_compiled"] = proj
+    out["kff_extraction"] = extraction_figures(model, asm, repeat)
     out["load_average_factorisation"] = list(os.getloadavg())
     out["factorise_newton"] = _time(lambda: solver.factorise(model, asm, st), 2)
     fac = solver.factorise(model, asm, st)
@@ -338,6 +363,9 @@ def main(argv=None) -> int:
         print(f"  {be:18s} factorise + Z, all blocks {f['factorise_plus_Z_s']:.3f} s (analysis once {f['analyse_s']:.2f} s), "
               f"1 rhs all blocks {f['solve_1_all_blocks_s'] * 1e3:.1f} ms, nnz(factor) discs {f['nnz_factor_discs']}, "
               f"RSS growth over 20 factorisations <= {f['max_rss_growth_MB']:.1f} MB")
+    ex = res["kff_extraction"]["blocks"]
+    fi, ga = sum(r["fancy_index"]["min_s"] for r in ex), sum(r["gather"]["min_s"] for r in ex)
+    print(f"{'K_ff from the disc K (5 discs): fancy index / gather':44s} {fi * 1e3:8.1f}ms {ga * 1e3:8.1f}ms {fi / ga:7.2f}")
     if "implicit_step_reuse_s" in s:
         im = s["implicit_step_reuse_s"]
         print(f"{'implicit step, reused factors (new: projected)':44s} {im['numpy_measured'] * 1e3:8.1f}ms "

@@ -21,7 +21,18 @@ Back ends (``backend=``):
   minimum degree on Kᵀ+K, diagonal pivot threshold 0.1). No symbolic reuse in scipy's interface.
 
 Only the upper triangle of K is passed to CHOLMOD and PARDISO; K must be symmetric (the disc and
-facet K_ff are: ‖K − Kᵀ‖/‖K‖ ≤ 3e-20 measured on the real blocks, round-off of the strand terms).
+facet K_ff are: ‖K − Kᵀ‖/‖K‖ ≤ 3e-20 measured on the real blocks, round-off of the strand terms; they
+were positive definite at every state measured, smallest eigenvalue of the L4/5 block 220 N/m).
+
+Measured on the real L1–S1 blocks (``python -m sim.benchmarks.kernels``, shared 2-core machine, load
+≈ 4–5): factorisation + Z of all 15 blocks CHOLMOD 0.18–0.19 s CPU, PARDISO 0.19–0.21 s, SuperLU
+0.97–1.05 s; fill of the five disc factors 5.8 M (L), 5.7 M (L), 11.7 M (L+U); one right-hand side
+on all blocks 5 / 17 / 28–40 ms; RSS growth over 20 repeated factorisations 0 MB for all three
+(in the main thread). PARDISO's METIS analysis takes 7.4–8.1 s for the 15 blocks and MKL adds
+≈ 0.7 GB of libraries; with two MKL threads it was 4× slower on the loaded machine. scikit-sparse
+(the other CHOLMOD wrapper) is source-only on PyPI and 0.5.0 does not build against Debian 12's
+SuiteSparse 5.12 (it needs the SuiteSparse 7 API), so cvxopt's bundled CHOLMOD is the one that a
+fresh machine gets from ``pip`` alone.
 """
 from __future__ import annotations
 
@@ -74,10 +85,17 @@ class UpperPattern:
         return None
 
 
-def _upper_csr(K) -> tuple[sp.csr_matrix, UpperPattern]:
-    K = sp.csr_matrix(K, dtype=float)
+def _csr(K) -> sp.csr_matrix:
+    """K as a float CSR matrix with sorted column indices (no copy if it already is one)."""
+    if not (sp.issparse(K) and K.format == "csr" and K.dtype == float):
+        K = sp.csr_matrix(K, dtype=float)
     if not K.has_sorted_indices:
         K = K.sorted_indices()
+    return K
+
+
+def _upper_csr(K) -> tuple[sp.csr_matrix, UpperPattern]:
+    K = _csr(K)
     return K, UpperPattern.of(K)
 
 
@@ -232,7 +250,7 @@ class SymmetricSolver:
         self._active = self._impl
 
     def factorise(self, K: sp.spmatrix) -> "SymmetricSolver":
-        K = K if isinstance(K, sp.csr_matrix) and K.has_sorted_indices else _upper_csr(K)[0]
+        K = _csr(K)
         upper = self.pattern.upper_data(K)
         if upper is None:                           # another pattern: analyse again
             self._impl.close()
