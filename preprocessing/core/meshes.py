@@ -394,3 +394,12 @@ def _is_closed(V: np.ndarray, F: np.ndarray) -> bool:
 
     tm = trimesh.Trimesh(vertices=V, faces=F, process=False)
     return bool(tm.is_watertight and tm.is_winding_consistent)
+
+
+def mass_properties(mesh, density_kg_m3: float) -> tuple[float, np.ndarray, np.ndarray]:
+    """Mass [kg], centre of mass [m] and inertia tensor about the centre of mass [kg m²] (mesh axes) of a
+    closed triangle mesh of uniform density, by the divergence theorem (``trimesh``). ``mesh``: a
+    :class:`TriMesh` or a ``trimesh.Trimesh``."""
+    tm = mesh.to_trimesh() if isinstance(mesh, TriMesh) else mesh.copy()
+    tm.density = float(density_kg_m3)
+    return float(tm.mass), np.asarray(tm.center_mass, float).copy(), np.asarray(tm.moment_inertia, float).copy()

@@ -47,7 +47,7 @@ from preprocessing.muscle_model.thorax_substitute import (fit_substitute_thorax,
 from preprocessing.muscle_model.transversus import (TAParameter, build_transversus, default_origins,
                                                     lateral_wall_half_width, transverse_process_tip)
 from preprocessing.muscles.christophy import read_christophy_muscles
-from preprocessing.muscles.muscle_set import Fascicle, MuscleSet, PathPoint, WrapRef, strip_side
+from preprocessing.muscles.muscle_set import Fascicle, MuscleSet, PathPoint, WrapRef, mirror_fascicle, strip_side
 from preprocessing.muscles.reference_skeleton import (ReferenceSkeleton, muscles_to_reference_world,
                                                       muscles_to_tgt_axes, ref_to_tgt)
 from preprocessing.registration.bones import load_obj, reference_bone, target_bone
@@ -277,14 +277,10 @@ def mirror_name(name: str) -> str:
     return partner
 
 
-def mirror_fascicle(f: Fascicle) -> Fascicle:
+def mirror_target_fascicle(f: Fascicle) -> Fascicle:
     """Mirror a target-frame fascicle about y = 0 (body and wrap names swapped side)."""
-    flip = np.array([1.0, -1.0, 1.0])
-    pts = tuple(PathPoint(MIRROR_NAME.get(p.body, p.body), p.position_m * flip, p.kind) for p in f.points)
-    wrap = tuple(WrapRef(MIRROR_NAME.get(w.name, w.name), w.range_i, w.range_j) for w in f.wrap)
-    side = {"R": "L", "L": "R"}[f.side]
-    return replace(f, name=mirror_name(f.name), side=side, points=pts, wrap=wrap,
-                   source_name=f.source_name, corrections=(f"mirror image of {f.name} about y = 0",))
+    return mirror_fascicle(f, 1, MIRROR_NAME, MIRROR_NAME, mirror_name(f.name), {"R": "L", "L": "R"}[f.side],
+                           (f"mirror image of {f.name} about y = 0",))
 
 
 def with_mirrored_left(right: MuscleSet) -> MuscleSet:
@@ -294,7 +290,7 @@ def with_mirrored_left(right: MuscleSet) -> MuscleSet:
     r = right.select(side="R")
     if len(r) != len(right):
         raise ValueError("with_mirrored_left expects a right-side-only set")
-    left = tuple(mirror_fascicle(f) for f in r)
+    left = tuple(mirror_target_fascicle(f) for f in r)
     return MuscleSet(r.fascicles + left, "target", right.source,
                      right.notes + ("left side = mirror image of the right side about y = 0",))
 

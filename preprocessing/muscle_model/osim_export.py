@@ -25,6 +25,8 @@ import numpy as np
 import pandas as pd
 from scipy.spatial.transform import Rotation
 
+from preprocessing.core.meshes import mass_properties as mesh_mass_properties
+from preprocessing.passive.passive_model import BONE_DENSITY_KG_M3
 from preprocessing.muscle_model.auxiliary_bodies import AuxiliaryBodySet
 from preprocessing.core.fileio import atomic_path
 from preprocessing.muscles.muscle_set import MuscleSet
@@ -156,8 +158,6 @@ def write_osim(path: str | Path, *args, **kwargs) -> None:
         tree.write(tmp, encoding="UTF-8", xml_declaration=True)
 
 
-#: bone density of the target vertebrae and sacrum (``hybrid_LSS_model/.../passiveComponents_PlosOne/LSSBase.java`` lines 2105–2111)
-BONE_DENSITY_KG_M3 = 1500.0
 MESH_MASS_BODIES = ("L1", "L2", "L3", "L4", "L5", "sacrum")
 
 
@@ -175,12 +175,10 @@ def body_masses_for_export(target_meshes: Mapping, skeleton, thorax_com_m: np.nd
     """
     out = {}
     for name in MESH_MASS_BODIES:
-        m = target_meshes[name].copy()
-        if not m.is_watertight:
+        if not target_meshes[name].is_watertight:
             raise ValueError(f"{name}: target mesh not closed, no mass properties")
-        m.density = BONE_DENSITY_KG_M3
-        I = m.moment_inertia
-        out[name] = BodyMass(name, float(m.mass), tuple(map(float, m.center_mass)),
+        mass, com_m, I = mesh_mass_properties(target_meshes[name], BONE_DENSITY_KG_M3)
+        out[name] = BodyMass(name, mass, tuple(map(float, com_m)),
                              (float(I[0, 0]), float(I[1, 1]), float(I[2, 2]), float(I[0, 1]), float(I[0, 2]),
                               float(I[1, 2])),
                              "target mesh, density 1500 kg/m3 (LSSBase.java, as the passive model)")

@@ -31,7 +31,7 @@ import numpy as np
 
 from preprocessing.core.errors import LSSInputError, SourceLine, check_coordinates, parse_floats, parse_ints, read_lines
 from preprocessing.muscles.muscle_set import (MIRROR_BODY, REFERENCE_TO_PROJECT_BODY, Fascicle, MuscleSet, PathPoint, Quantity,
-                      WrapRef, point_kinds, strip_side)
+                      WrapRef, mirror_fascicle, point_kinds, strip_side)
 from preprocessing.muscles.reference_skeleton import ReferenceSkeleton
 
 # keyword -> (unit, kind) for the scalar lines; kind "float" or "int"
@@ -222,12 +222,9 @@ def _fascicle(b: _Block, path: Path) -> Fascicle:
                     fibre_ratio=s["fiberRatio"], raw=raw, source_name=b.name, declared_groups=tuple(b.groups))
 
 
-def mirror_fascicle(f: Fascicle, name: str, side: str, why: str) -> Fascicle:
+def mirror_segment_fascicle(f: Fascicle, name: str, side: str, why: str) -> Fascicle:
     """Mirror a segment-frame fascicle about the sagittal plane (REF z → −z; humerus and Chest swap)."""
-    pts = tuple(PathPoint(MIRROR_BODY.get(p.body, p.body), p.position_m * np.array([1.0, 1.0, -1.0]), p.kind)
-                for p in f.points)
-    wrap = tuple(WrapRef(MIRROR_WRAP.get(w.name, w.name), w.range_i, w.range_j) for w in f.wrap)
-    return replace(f, name=name, side=side, points=pts, wrap=wrap, corrections=f.corrections + (why,))
+    return mirror_fascicle(f, 2, MIRROR_BODY, MIRROR_WRAP, name, side, f.corrections + (why,))
 
 
 def world_mean_z(f: Fascicle, translation_z: dict[str, float]) -> float:
@@ -280,7 +277,7 @@ def read_christophy_muscles(path: str | Path, skeleton: ReferenceSkeleton | None
             why = (f"{n}: block is a copy of {partner_name} (lies on the "
                    f"{'right' if geo_side[n] == 'R' else 'left'}); rebuilt as the mirror image of {partner_name} "
                    f"(z -> -z, r_humerus <-> l_humerus, Chest_r <-> Chest_l) keeping its own parameters (copy defect of ChristophyMuscle.txt)")
-            mirrored = mirror_fascicle(partner, n, f.side, why)
+            mirrored = mirror_segment_fascicle(partner, n, f.side, why)
             out[n] = replace(f, points=mirrored.points, wrap=mirrored.wrap, corrections=mirrored.corrections)
         else:
             raise _side_error(path, n, f"geometry lies on side {geo_side[n]} but the name says {f.side}, and no "

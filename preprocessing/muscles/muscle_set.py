@@ -202,6 +202,18 @@ class Fascicle:
         return replace(self, points=tuple(points), **changes)
 
 
+def mirror_fascicle(f: "Fascicle", axis: int, body_names: Mapping[str, str], wrap_names: Mapping[str, str],
+                    name: str, side: str, corrections: tuple[str, ...]) -> "Fascicle":
+    """The mirror image of ``f`` about the plane normal to coordinate ``axis`` (0, 1, 2) of its frame:
+    points reflected, bodies and wrap surfaces renamed by the given maps (names not in a map are kept),
+    with the given name, side and correction notes."""
+    flip = np.ones(3)
+    flip[axis] = -1.0
+    pts = tuple(PathPoint(body_names.get(p.body, p.body), p.position_m * flip, p.kind) for p in f.points)
+    wrap = tuple(WrapRef(wrap_names.get(w.name, w.name), w.range_i, w.range_j) for w in f.wrap)
+    return replace(f, name=name, side=side, points=pts, wrap=wrap, corrections=corrections)
+
+
 def strip_side(name: str) -> str:
     return name[:-2] if name.endswith(("_r", "_l")) else name
 

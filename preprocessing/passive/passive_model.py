@@ -38,6 +38,8 @@ log = logging.getLogger(__name__)
 VERTEBRAE = ("L1", "L2", "L3", "L4", "L5", "S1")
 FIBRE_LAYERS = ("R1I", "R1A", "R2A", "R3A", "R4A")
 #: radial fractions f of the fibre layers (``LSSBase.java``, citing Schmidt et al. 2006): r_i = f_i r_ref
+#: density of the rigid vertebrae and sacrum [kg/m³] (LSSBase.java l. 2105-2111 of the upstream passive model)
+BONE_DENSITY_KG_M3 = 1500.0
 RADIAL_FRACTIONS = {"R1I": 0.65, "R1A": 0.738, "R2A": 0.825, "R3A": 0.913, "R4A": 1.0}
 FIBRE_REGIONS = ("main", "dorsal", "lateral")
 SIDES = ("l", "r")
@@ -415,4 +417,4 @@ def load_passive_spine(geometry_root: str | Path) -> PassiveSpineData:
 __all__ = ["TriMesh", "FEPart", "TwoPointLigament", "MultiPointLigament", "StressStrainTable", "FibreLayer",
            "DiscMesh", "FacetJoint", "Vertebra", "PassiveSpineData", "load_passive_spine", "load_disc",
            "load_facet", "load_legacy_facet", "load_vertebra", "load_mp_ligaments", "classify_fibres",
-           "VERTEBRAE", "LEVELS", "FIBRE_LAYERS", "RADIAL_FRACTIONS"]
+           "VERTEBRAE", "LEVELS", "FIBRE_LAYERS", "RADIAL_FRACTIONS", "BONE_DENSITY_KG_M3"]

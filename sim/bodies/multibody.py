@@ -36,7 +36,9 @@ from typing import Callable
 import numpy as np
 import pinocchio as pin
 
-BONE_DENSITY = 1500.0                                  # kg/m³, ArtiSynth model density of the vertebrae
+from preprocessing.core.meshes import mass_properties as mesh_mass_properties
+from preprocessing.passive.passive_model import BONE_DENSITY_KG_M3
+
 GRAVITY = np.array([0.0, 0.0, -9.8])                   # m/s², ArtiSynth MechModel default gravity
 KINDS = ("fixed", "dynamic", "welded", "prescribed")
 
@@ -61,14 +63,10 @@ class MassProperties:
     body_com: np.ndarray          # vertebral-body COM (LkBody_CoM) [m], the frame origin of a vertebra
 
 
-def mass_properties(whole_mesh, body_mesh, density: float = BONE_DENSITY) -> MassProperties:
+def mass_properties(whole_mesh, body_mesh, density: float = BONE_DENSITY_KG_M3) -> MassProperties:
     """Mass properties from closed triangle meshes (preprocessing.core.meshes.TriMesh) by the divergence theorem."""
-    tm = whole_mesh.to_trimesh()
-    tm.density = density
-    bm = body_mesh.to_trimesh()
-    bm.density = density
-    return MassProperties(float(tm.mass), np.asarray(tm.center_mass, float).copy(),
-                          np.asarray(tm.moment_inertia, float).copy(), np.asarray(bm.center_mass, float).copy())
+    mass, com, inertia = mesh_mass_properties(whole_mesh, density)
+    return MassProperties(mass, com, inertia, mesh_mass_properties(body_mesh, density)[1])
 
 
 @dataclass(frozen=True, eq=False)
