@@ -92,18 +92,23 @@ class FibreFile:
 # ----------------------------------------------------------------------------------------------
 # readers
 # ----------------------------------------------------------------------------------------------
+def _token_lines(path: Path):
+    """(line, tokens) of every non-blank line of a complete whitespace-separated file."""
+    lines = read_lines(path)
+    check_last_line_complete(lines)
+    for line in lines:
+        toks = line.text.split()
+        if toks:
+            yield line, toks
+
+
 def read_node_file(path: str | Path) -> NodeTable:
     """Read an ANSYS ``.node`` list. Errors: short lines, non-numeric values, ids ≤ 0, duplicate ids,
     coordinates not finite or beyond the model's size (|x| > MAX_COORDINATE_M), a file cut inside its last value."""
     path = Path(path)
     ids, xyz, nums = [], [], []
     seen: dict[int, int] = {}
-    lines = read_lines(path)
-    check_last_line_complete(lines)
-    for line in lines:
-        toks = line.text.split()
-        if not toks:
-            continue
+    for line, toks in _token_lines(path):
         if len(toks) < 4:
             raise line.error(f"{len(toks)} columns", expected="'id x y z' (4 columns)")
         (i,) = parse_ints(line, toks[:1], "an integer node id")
@@ -129,12 +134,7 @@ def read_elem_file(path: str | Path) -> ElemTable:
     eids, conn, nums = [], [], []
     cell_type = None
     seen: dict[int, int] = {}
-    lines = read_lines(path)
-    check_last_line_complete(lines)
-    for line in lines:
-        toks = line.text.split()
-        if not toks:
-            continue
+    for line, toks in _token_lines(path):
         vals = parse_ints(line, toks, "integer columns")
         if len(vals) < ELEM_COLUMNS:
             raise line.error(f"{len(vals)} columns",
@@ -175,10 +175,8 @@ def read_id_list(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     path = Path(path)
     ids, nums = [], []
     seen: dict[int, int] = {}
-    lines = read_lines(path)
-    check_last_line_complete(lines)
-    for line in lines:
-        for v in parse_ints(line, line.text.split(), "integer node ids"):
+    for line, toks in _token_lines(path):
+        for v in parse_ints(line, toks, "integer node ids"):
             if v <= 0:
                 raise line.error(f"node id {v}", expected="a positive node id")
             if v in seen:
