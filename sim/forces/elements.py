@@ -24,6 +24,10 @@ import numpy as np
 import scipy.sparse as sp
 
 from sim import fe
+from sim.fe.kernels import CompiledPlan, evaluate_compiled
+
+#: values of the ``kernels`` option: numba-compiled element loops, or the numpy reference path
+KERNELS = ("compiled", "numpy")
 
 
 @dataclass(frozen=True)
@@ -81,17 +85,28 @@ def pad_square(K: sp.csr_matrix, n: int) -> sp.csr_matrix:
     return sp.csr_matrix((K.data, K.indices, indptr), shape=(n, n))
 
 
+def solid_forces(solid, x: np.ndarray, tangent: bool, plan: CompiledPlan | None, executor=None):
+    """Internal forces (and tangent) of a solid at nodal positions x: the compiled kernels
+    (sim.fe.kernels) with the block's plan, or the numpy reference path (sim.fe.evaluate) if
+    ``plan`` is None. Both return the same :class:`sim.fe.assembly.SolidResult`."""
+    if plan is not None:
+        return evaluate_compiled(solid, x, tangent, plan=plan)
+    return fe.evaluate(solid, x, tangent=tangent, executor=executor)
+
+
 @dataclass(frozen=True, eq=False)
 class SolidElement:
-    """Hyperelastic FE continuum (sim.fe) on the first ``solid.n_nodes`` points of a block."""
+    """Hyperelastic FE continuum (sim.fe) on the first ``solid.n_nodes`` points of a block.
+    ``plan``: the compiled-kernel plan built with the model (None: numpy reference path)."""
 
     name: str
     solid: object                              # sim.fe.SolidModel
     block: str                                 # block name, for messages
+    plan: CompiledPlan | None = None
 
     def evaluate(self, ctx: Context, X: np.ndarray, tangent: bool = True) -> ElementResult:
         n_fe = self.solid.n_nodes
-        res = fe.evaluate(self.solid, X[:n_fe], tangent=tangent, executor=ctx.fe_executor)
+        res = solid_forces(self.solid, X[:n_fe], tangent, self.plan, ctx.fe_executor)
         if not res.ok:
             raise InvertedElementError(self.block, np.asarray(self.solid.element_ids)[res.inverted])
         f = np.zeros_like(X)

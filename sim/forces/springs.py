@@ -21,6 +21,7 @@ Laws (all with exact derivatives, unlike the Java Jacobians, MyUWLigamentMateria
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -202,13 +203,14 @@ class StrandElement:
     """Passive strands of a block (ligaments, annulus fibres): the law alone sets the tension."""
 
     strands: StrandSet
+    kernel: Callable = evaluate_strands      # evaluate_strands or sim.forces.strand_kernels.evaluate_strands_compiled
 
     @property
     def name(self) -> str:
         return self.strands.name
 
     def evaluate(self, ctx: Context, X: np.ndarray, tangent: bool = True) -> ElementResult:
-        r = evaluate_strands(self.strands, X, tangent=tangent)
+        r = self.kernel(self.strands, X, tangent=tangent)
         return ElementResult(energy=r.energy, f=r.f, K=r.K, detail=r)
 
 
@@ -220,6 +222,7 @@ class FollowerPath:
     False (then held at F_FL); d/dλ of the forces is reported as input "load_factor"."""
 
     strands: StrandSet
+    kernel: Callable = evaluate_strands      # as StrandElement.kernel
 
     @property
     def name(self) -> str:
@@ -229,7 +232,7 @@ class FollowerPath:
         F = float(ctx.load.follower_N)
         ramped = bool(ctx.load.follower_ramped)
         lam = float(ctx.inputs.load_factor)
-        r = evaluate_strands(self.strands, X, tangent=tangent, scale=(lam if ramped else 1.0) * F)
-        unit = evaluate_strands(self.strands, X, tangent=False, scale=F).f if ramped else np.zeros_like(X)
+        r = self.kernel(self.strands, X, tangent=tangent, scale=(lam if ramped else 1.0) * F)
+        unit = self.kernel(self.strands, X, tangent=False, scale=F).f if ramped else np.zeros_like(X)
         return ElementResult(energy=r.energy, f=r.f, K=r.K, d_inputs={"load_factor": (unit[..., None], None)},
                              detail=r)

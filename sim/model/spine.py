@@ -24,10 +24,12 @@ import numpy as np
 from sim import fe
 from sim.bodies.multibody import Body, Multibody, PointFrame, build_multibody, mass_properties
 from sim.forces.contact import ContactElement, SDFGrid, build_sdf, extruded_facet, legacy_facet
-from sim.forces.elements import SolidElement
+from sim.fe.kernels import compile_plan
+from sim.forces.elements import KERNELS, SolidElement
 from sim.forces.loads import BodyGravity, NodalGravity
+from sim.forces.strand_kernels import evaluate_strands_compiled
 from sim.forces.springs import (ConstantTension, FollowerPath, StrandElement, StrandSet, TableLaw,
-                                UWLaw, fibre_areas, lengths)
+                                UWLaw, evaluate_strands, fibre_areas, lengths)
 
 log = logging.getLogger(__name__)
 
@@ -69,17 +71,18 @@ class SpineOptions:
     follower: bool = True
     gravity: bool = True
     volumetric: str = "mean_dilatation"
+    kernels: str = "numpy"                        # element kernels: "compiled" (numba) | "numpy" (reference)
 
     @classmethod
     def from_mapping(cls, cfg) -> "SpineOptions":
         """From a schema-validated ``passive:`` section (every key of :data:`SPINE_CONFIG_KEYS` present)."""
         conv = {"facet_variant": str, "contact_stiffness_Pa_per_m": float, "sdf_spacing_m": float,
-                "sdf_margin_m": float}
+                "sdf_margin_m": float, "kernels": str}
         return cls(**{k: conv[k](cfg[k]) for k in SPINE_CONFIG_KEYS})
 
 
 #: options of SpineOptions that are keys of the ``passive:`` config section (schema defaults)
-SPINE_CONFIG_KEYS = ("facet_variant", "contact_stiffness_Pa_per_m", "sdf_spacing_m", "sdf_margin_m")
+SPINE_CONFIG_KEYS = ("facet_variant", "contact_stiffness_Pa_per_m", "sdf_spacing_m", "sdf_margin_m", "kernels")
 
 
 @dataclass(frozen=True)
@@ -111,6 +114,7 @@ class Block:
     att_slot: np.ndarray             # their block rigid slot (index into bodies)
     elements: tuple = ()             # point force elements (sim.forces.elements) summed on the points
     info: dict = field(default_factory=dict)
+    fe_plan: object | None = None    # sim.fe.kernels.CompiledPlan of the solid (kernels="compiled"), else None
 
     @property
     def n_free(self) -> int:
@@ -152,11 +156,15 @@ class SpineModel:
 
 # ------------------------------------------------------------------------------- helpers
 def make_block(mb: Multibody, name, kind, level, X0, body, free, n_fe, solid, strands, contact, mass,
-                  damping, beta, info, gravity: bool = True, strand_element=StrandElement):
+                  damping, beta, info, gravity: bool = True, strand_element=StrandElement, kernels: str = "numpy"):
     """A frozen block of points: free points (FE nodes, unknowns) and points attached to table bodies
     (body-frame coordinates from the reference positions), with its point force elements (solid,
     strands as ``strand_element``, nodal gravity, contact). ``bodies``: the carriers with unknowns
-    the block touches (its rigid slots)."""
+    the block touches (its rigid slots). ``kernels``: "compiled" builds the solid's compiled-kernel
+    plan once here (a block field, shared read-only by every evaluation) and gives the strands the
+    compiled evaluator; "numpy" keeps the reference path."""
+    if kernels not in KERNELS:
+        raise ValueError(f"{name}: kernels must be one of {KERNELS}, got {kernels!r}")
     body = np.asarray(body, np.int64)
     local = np.zeros_like(X0)
     att = np.flatnonzero(body >= 0)
@@ -167,17 +175,19 @@ def make_block(mb: Multibody, name, kind, level, X0, body, free, n_fe, solid, st
     dyn = sorted(carriers)
     att_dyn = att[mb.carrier[body[att]] >= 0]
     slot = np.array([dyn.index(int(mb.carrier[b])) for b in body[att_dyn]], np.int64)
+    compiled = kernels == "compiled"
+    plan = compile_plan(solid) if (compiled and solid is not None) else None
     elements = []
     if solid is not None:
-        elements.append(SolidElement("solid", solid, name))
+        elements.append(SolidElement("solid", solid, name, plan))
     for st in strands:
-        elements.append(strand_element(st))
+        elements.append(strand_element(st, evaluate_strands_compiled if compiled else evaluate_strands))
     if gravity and np.any(mass > 0):
         elements.append(NodalGravity(mass))
     if contact is not None:
         elements.append(ContactElement(contact.nodes, contact.body, contact.grid, contact.k_node))
     return Block(name, kind, level, X0, body, local, np.asarray(free, np.int64), n_fe, solid, tuple(strands), contact,
-                 mass, damping, beta, tuple(dyn), att_dyn, slot, tuple(elements), info)
+                 mass, damping, beta, tuple(dyn), att_dyn, slot, tuple(elements), info, plan)
 
 
 _HEX_FACES = np.array([[0, 1, 2, 3], [4, 5, 6, 7], [0, 1, 5, 4], [1, 2, 6, 5], [2, 3, 7, 6], [3, 0, 4, 7]])
@@ -290,7 +300,7 @@ def build_spine_model(data, options: SpineOptions = SpineOptions()) -> SpineMode
                                     strands, None, mass, damp, 0.0,
                                     {"np_nodes": np.asarray(d.np_nodes), "upper": d.upper, "lower": d.lower,
                                      "top_nodes": np.asarray(d.top_nodes), "bottom_nodes": np.asarray(d.bottom_nodes)},
-                                    gravity=G))
+                                    gravity=G, kernels=options.kernels))
     if options.facets:
         for fj in data.facets:
             if fj.level not in levels:
@@ -312,7 +322,7 @@ def build_spine_model(data, options: SpineOptions = SpineOptions()) -> SpineMode
             blocks.append(make_block(mb, f"facet {fj.level}{fj.side}", "facet", fj.level, fm.coords, body,
                                         fm.free, len(fm.coords), solid, (), cs, mass, np.zeros(len(fm.coords)), 0.1,
                                         {"upper": fj.upper, "lower": fj.lower, "side": fj.side, "variant": fm.variant},
-                                        gravity=G))
+                                        gravity=G, kernels=options.kernels))
     if options.ligaments:
         for lv in levels:
             ligs = [lg for lg in data.ligaments_2p if lg.level == lv]
@@ -330,7 +340,8 @@ def build_spine_model(data, options: SpineOptions = SpineOptions()) -> SpineMode
                 strands.append(StrandSet(lg.name, idx, UWLaw.from_geometry(L_geo, lg.eps_r, lg.eps_t, lg.k_N)))
             X0 = np.vstack(P)
             blocks.append(make_block(mb, f"ligaments {lv}", "ligaments", lv, X0, np.concatenate(body), [], 0, None,
-                                        strands, None, np.zeros(npts), np.zeros(npts), 0.0, {}, gravity=G))
+                                        strands, None, np.zeros(npts), np.zeros(npts), 0.0, {}, gravity=G,
+                                        kernels=options.kernels))
     if options.follower:
         verts = verts_fl
         pts, body = [], []
@@ -345,7 +356,7 @@ def build_spine_model(data, options: SpineOptions = SpineOptions()) -> SpineMode
         blocks.append(make_block(mb, "follower", "follower", None, X0, np.array(body), [], 0, None,
                                     (StrandSet("FL", idx, ConstantTension(np.array([0.5, 0.5]))),), None,
                                     np.zeros(2 * m), np.zeros(2 * m), 0.0, {"vertebrae": tuple(verts)}, gravity=G,
-                                    strand_element=FollowerPath))
+                                    strand_element=FollowerPath, kernels=options.kernels))
     frames = {}
     for v, (ax, az) in FRAME_AXES.items():
         Xa = np.asarray(ax, float); Xa /= np.linalg.norm(Xa)

@@ -12,7 +12,8 @@ tangent K = −∂R/∂(δ_r, δu). The rigid increment is applied exactly on SE
 derivative of R along the update (checked by finite differences in the tests).
 
 **Condensation.** A block (disc, facet) couples its n_f free nodes only to the ≤ 2 bodies it
-touches: per block, K_ff is factorised once (scipy ``splu``), Z = K_ff⁻¹ K_fr (n_f × 12) and
+touches: per block, K_ff is factorised once (SciPy SuperLU, or CHOLMOD with the symbolic
+analysis kept in the workspace: option ``factorisation``), Z = K_ff⁻¹ K_fr (n_f × 12) and
 y = K_ff⁻¹ R_f give the Schur complement S = K_rr − K_rf Z and r = R_r − K_rf y on the 12 rigid
 coordinates. The 6n × 6n rigid system A = Σ S + K_ext is solved densely, then δ_f = y − Z δ_r.
 :func:`solve_condensed` accepts matrix right-hand sides; :func:`solve_rigid` is the exact solve
@@ -38,12 +39,12 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from sim import fe
 from sim.bodies.multibody import (Kinematics, absolute_difference, absolute_mass_matrix, apply_increment,
                                   difference_jacobian, kinematics, points_world, rigid_damping, skew)
-from sim.forces.elements import Context, ElementResult, InvertedElementError, StepInputs, pad_square
+from sim.forces.elements import Context, ElementResult, InvertedElementError, StepInputs, pad_square, solid_forces
 from sim.forces.loads import LoadCase, applied_load_elements
 from sim.model.spine import SpineModel
+from sim.solver.sparse import SymmetricSolver, availability
 
 log = logging.getLogger(__name__)
 L_REF = 0.01            # m: moments are compared with forces as M / L_REF in the residual norm
@@ -67,7 +68,11 @@ class StepFailed(ConvergenceError):
 
 
 #: options of SolverOptions that are keys of the ``passive:`` config section (schema defaults)
-CONFIG_KEYS = ("tol_force_N", "max_iterations", "load_steps", "min_step", "refactor_ratio")
+CONFIG_KEYS = ("tol_force_N", "max_iterations", "load_steps", "min_step", "refactor_ratio", "factorisation")
+
+#: values of SolverOptions.factorisation: CHOLMOD supernodal Cholesky with the symbolic analysis kept
+#: per block in the workspace (sim.solver.sparse), or SciPy's SuperLU (stateless, the reference path)
+FACTORISATIONS = ("cholmod", "superlu")
 
 
 @dataclass(frozen=True)
@@ -86,12 +91,13 @@ class SolverOptions:
     predictor: bool = False
     overshoot: float = 0.5               # line search tolerance on G(α)/G(0), see _line_search
     alpha_rayleigh: float = ALPHA_RAYLEIGH
+    factorisation: str = "superlu"       # block K_ff back end, one of FACTORISATIONS
 
     @classmethod
     def from_mapping(cls, cfg: Mapping) -> "SolverOptions":
         """From a schema-validated ``passive:`` section (every key of :data:`CONFIG_KEYS` present)."""
         types = {f.name: f.type for f in dataclasses.fields(cls)}
-        conv = {"float": float, "int": int}
+        conv = {"float": float, "int": int, "str": str}
         return cls(**{k: conv[types[k]](cfg[k]) for k in CONFIG_KEYS})
 
 
@@ -116,13 +122,25 @@ class State:
 @dataclass(eq=False)
 class Workspace:
     """Per-run mutable caches: Pinocchio Data, the factors of the last tangent, the last converged
-    load step (secant predictor), counters, and an optional executor for FE evaluation."""
+    load step (secant predictor), counters, an optional executor for FE evaluation, and the
+    stateful sparse solvers (one :class:`sim.solver.sparse.SymmetricSolver` per free block, created
+    by the first CHOLMOD factorisation of this workspace; never shared: every run creates its own
+    workspace with :func:`new_workspace`)."""
 
     data: pin.Data
     factors: object = None
     prev: tuple | None = None            # (load name, λ, q, u) of the previous converged load step
     fe_executor: object = None
     stats: dict = field(default_factory=lambda: {"factorisations": 0, "assemblies": 0, "solves": 0})
+    solvers: dict = field(default_factory=dict)     # block index -> SymmetricSolver (CHOLMOD)
+    backend: tuple | None = None         # (requested, used) factorisation back end, resolved once
+
+    def close(self):
+        """Release the back-end factors (CHOLMOD memory) of this workspace."""
+        for S in self.solvers.values():
+            S.close()
+        self.solvers.clear()
+        self.factors = None
 
 
 def new_workspace(model: SpineModel, fe_executor=None) -> Workspace:
@@ -317,7 +335,7 @@ def _stiffness_damping(model: SpineModel, blk, ctx: Context, X: np.ndarray, sres
         raise ValueError(f"{blk.name}: stiffness damping needs one carrier body, got {carriers.tolist()}")
     beta_h = blk.stiffness_damping / dyn.h
     Xn = block_positions(model, blk, dyn.kin_n, dyn.u_n[index])
-    rn = fe.evaluate(blk.solid, Xn[:blk.n_fe], tangent=False, executor=ctx.fe_executor)
+    rn = solid_forces(blk.solid, Xn[:blk.n_fe], False, blk.fe_plan, ctx.fe_executor)
     if not rn.ok:
         raise InvertedElementError(blk.name, np.asarray(blk.solid.element_ids)[rn.inverted])
     npts = len(X)
@@ -438,10 +456,16 @@ def _rigid_index(model: SpineModel, blk) -> np.ndarray:
 
 @dataclass
 class Factors:
-    lus: list
+    lus: list                  # per block: SuperLU object, or the workspace's SymmetricSolver (CHOLMOD), or None
     Z: list
     Krf: list
     rigid_lu: tuple
+    tokens: list = field(default_factory=list)   # per block: the solver's factorisation count when made (CHOLMOD)
+
+    def check(self, k: int):
+        """A workspace solver is refactorised in place: these factors are stale once that happened."""
+        if self.tokens and self.tokens[k] is not None and self.lus[k].stats["factorisations"] != self.tokens[k]:
+            raise RuntimeError(f"factors of block {k} were replaced by a later factorisation of the same workspace")
 
 
 def factorise_block(K: sp.spmatrix):
@@ -454,32 +478,61 @@ def factorise_block(K: sp.spmatrix):
                      options={"SymmetricMode": True})
 
 
-def _condense_block(ev: BlockEval):
-    lu = factorise_block(ev.Kff)
+def _condense_block(ev: BlockEval, solver: SymmetricSolver | None = None):
+    """Factorise K_ff (SuperLU if ``solver`` is None, else refactorise the workspace solver in place)
+    and form Z = K_ff⁻¹ K_fr and the Schur complement S = K_rr − K_rf Z."""
+    lu = factorise_block(ev.Kff) if solver is None else solver.factorise(ev.Kff)
     Z = lu.solve(ev.Kfr) if ev.Kfr.shape[1] else np.zeros((ev.Kff.shape[0], 0))
     return lu, Z, ev.Krr - ev.Krf @ Z
 
 
-def factorise(model: SpineModel, ws: Workspace, asm: Assembly) -> Factors:
+def resolve_backend(ws: Workspace, requested: str) -> str:
+    """The back end a workspace uses for ``requested`` (decided once per workspace and request):
+    CHOLMOD falls back to SuperLU, with a warning, when cvxopt (which bundles it) is not installed."""
+    if ws.backend is not None and ws.backend[0] == requested:
+        return ws.backend[1]
+    if requested not in FACTORISATIONS:
+        raise ValueError(f"factorisation must be one of {FACTORISATIONS}, got {requested!r}")
+    used = requested
+    if requested == "cholmod" and availability()["cholmod"]:
+        log.warning("factorisation 'cholmod' unavailable (%s): using SuperLU", availability()["cholmod"])
+        used = "superlu"
+    ws.backend = (requested, used)
+    return used
+
+
+def factorise(model: SpineModel, ws: Workspace, asm: Assembly, backend: str = "superlu") -> Factors:
     """Per-block factors, Schur complements and the LU of the condensed rigid system.
+
+    ``backend`` "superlu": a new SciPy SuperLU factor per block (no state); "cholmod": the block's
+    :class:`~sim.solver.sparse.SymmetricSolver` in ``ws.solvers`` is refactorised in place (symbolic
+    analysis once per pattern), so earlier :class:`Factors` of this workspace become stale (checked
+    by :meth:`Factors.check` in the solves).
 
     Serial on purpose: SuperLU releases the GIL, and factorising the five discs in two threads took
     0.41 s instead of 0.67 s, but scipy 1.17's ``splu`` called from worker threads never returns the
     factor memory (+120 MB per call, measured; 14 GB after six static solves). Parallelism comes
     from independent load cases in processes (sim.studies.rom ``workers``)."""
+    used = resolve_backend(ws, backend)
     n = model.n_rigid
     A = asm.K_ext.copy()
-    lus, Zs, Krfs = [], [], []
-    for blk, ev in zip(model.blocks, asm.blocks):
+    lus, Zs, Krfs, tokens = [], [], [], []
+    for k, (blk, ev) in enumerate(zip(model.blocks, asm.blocks)):
         idx = _rigid_index(model, blk)
-        lu, Z, S = _condense_block(ev) if blk.n_free else (None, None, ev.Krr)
+        S_k = None
+        if blk.n_free and used == "cholmod":
+            S_k = ws.solvers.get(k)
+            if S_k is None:
+                S_k = ws.solvers[k] = SymmetricSolver(ev.Kff, "cholmod")
+        lu, Z, S = _condense_block(ev, S_k) if blk.n_free else (None, None, ev.Krr)
         lus.append(lu)
         Zs.append(Z)
         Krfs.append(ev.Krf)
+        tokens.append(S_k.stats["factorisations"] if S_k is not None else None)
         if idx.size:
             A[np.ix_(idx, idx)] += S
     ws.stats["factorisations"] += 1
-    return Factors(lus, Zs, Krfs, sla.lu_factor(A) if n else None)
+    return Factors(lus, Zs, Krfs, sla.lu_factor(A) if n else None, tokens)
 
 
 def solve_condensed(model: SpineModel, ws: Workspace, fac: Factors, R_r: np.ndarray, R_f: list):
@@ -490,6 +543,7 @@ def solve_condensed(model: SpineModel, ws: Workspace, fac: Factors, R_r: np.ndar
     ys = []
     for k, blk in enumerate(model.blocks):
         if blk.n_free:
+            fac.check(k)
             y = fac.lus[k].solve(np.asarray(R_f[k], float))
             ys.append(y)
             if blk.bodies:
@@ -661,7 +715,7 @@ def newton(model, ws: Workspace, state: State, load: LoadCase, inputs: StepInput
         if fac is None or ratio > opts.refactor_ratio:
             if asm.K_ext is None:                      # residual-only assembly: add the tangent
                 asm = assemble(model, ws, state, load, inputs, tangent=True, dyn=dyn)
-            fac = factorise(model, ws, asm)
+            fac = factorise(model, ws, asm, opts.factorisation)
             nref += 1
         dr, du = solve_condensed(model, ws, fac, asm.R_r, [ev.R_f for ev in asm.blocks])
         accepted, alpha, msg, new_state = _line_search(model, ws, state, asm, dr, du, load, inputs, opts, dyn)
@@ -859,7 +913,7 @@ def excitation_response(model: SpineModel, ws: Workspace, state: State, load: Lo
     dyn = _dyn_context(model, ws, state, h, opts)
     end = StepInputs(load_factor=inputs.load_factor, time=state.time + h, h=h, excitations=inputs.excitations)
     asm = assemble(model, ws, new, load, end, tangent=True, dyn=dyn, derivatives=("excitations",))
-    fac = factorise(model, ws, asm)
+    fac = factorise(model, ws, asm, opts.factorisation)
     ws.factors = fac
     m = inputs.n_excitations
     if "excitations" in asm.dR:

@@ -75,6 +75,20 @@ properties:
     maximum: 1
     default: 0.2
     description: modified Newton - refactorise when the residual drops by less than this factor
+  factorisation:
+    enum: [cholmod, superlu]
+    default: superlu
+    description: >
+      sparse factorisation of the per-block free-free tangents K_ff: CHOLMOD supernodal Cholesky
+      (cvxopt's bundled SuiteSparse; symbolic analysis once per block and workspace; falls back to
+      SuperLU, with a warning, if cvxopt is missing or a block is not positive definite) or SciPy's
+      SuperLU (the reference path)
+  kernels:
+    enum: [compiled, numpy]
+    default: numpy
+    description: >
+      element kernels of the FE solids and strands: numba-compiled loops (sim.fe.kernels,
+      sim.forces.strand_kernels; same results to round-off) or the numpy reference path
   contact_stiffness_Pa_per_m:
     type: number
     minimum: 1.0e+8
