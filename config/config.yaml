@@ -18,8 +18,8 @@ passive:
   max_iterations: 25
   min_step: 0.03125                     # give up (converged = false) below this load increment
   refactor_ratio: 0.2                   # modified Newton: refactorise if the residual falls by less
-  factorisation: superlu                # K_ff back end: cholmod | superlu
-  kernels: numpy                        # element kernels: compiled (numba) | numpy (reference)
+  factorisation: cholmod                # K_ff back end: cholmod | superlu
+  kernels: compiled                     # element kernels: compiled (numba) | numpy (reference)
   contact_stiffness_Pa_per_m: 1.0e+11   # facet penalty per area
   facet_variant: v2_extruded            # v2_extruded | v1_legacy
   sdf_spacing_m: 0.25e-3

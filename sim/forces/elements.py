@@ -113,3 +113,95 @@ class SolidElement:
         f[:n_fe] -= res.f_int.reshape(-1, 3)
         K = pad_square(res.K, 3 * len(X)) if tangent else None
         return ElementResult(energy=res.energy, f=f, K=K, detail=res)
+
+
+def _csr_rows(indptr: np.ndarray) -> np.ndarray:
+    return np.repeat(np.arange(indptr.size - 1, dtype=np.int64), np.diff(indptr))
+
+
+@dataclass(frozen=True, eq=False)
+class TangentPattern:
+    """Fixed sparsity pattern of a block's summed point tangent and the maps that split it.
+
+    Built once with the model (a block field, read-only) from the largest pattern every point element
+    can produce: the solid's CSR pattern, every strand of every strand set taut, every contact node in
+    contact, and the diagonal of the free dofs. At run time the element tangents are scattered into
+    one data array ``U`` on this pattern (the solid through a precomputed slot map, other elements
+    by a binary search of their entries' keys), and the four parts the condensation needs are
+    gathered from ``U`` by precomputed index arrays onto fixed CSR patterns:
+
+    * ``ff`` free × free (K_ff: the same pattern at every state, so a symbolic factorisation is reused;
+      entries of slack strands or open contacts are explicit zeros), ``ff_diag`` its diagonal slots;
+    * ``fa``, ``af``, ``aa``: free × attached, attached × free, attached × attached (attached = the
+      points on bodies with unknowns, ``att_dyn``), multiplied with the rigid map G by the solver.
+
+    This replaces sparse matrix sums and fancy indexing (``K[fd][:, fd]``) in the hot loop; the values
+    are the same sums in another order (round-off).
+    """
+
+    n: int                        # 3 × points of the block
+    keys: np.ndarray              # (nnz,) row·n + col of every slot, ascending (CSR order)
+    solid_slots: np.ndarray       # (nnz_solid,) slot of every entry of the (padded) solid CSR tangent
+    parts: dict                   # name -> (indptr, indices, take, shape)
+    ff_diag: np.ndarray           # (3nf,) data positions of the K_ff diagonal
+
+    @property
+    def nnz(self) -> int:
+        return int(self.keys.size)
+
+    @classmethod
+    def build(cls, npts: int, solid, blocks: list, fd: np.ndarray, ad: np.ndarray) -> "TangentPattern":
+        """``solid``: sim.fe.SolidModel on the first points (or None); ``blocks``: index arrays of
+        point groups whose dofs are fully coupled (strands, contact nodes); fd / ad: free and
+        attached dofs (ascending)."""
+        n = 3 * npts
+        keys = [fd * n + fd]
+        if solid is not None:
+            srows = _csr_rows(np.asarray(solid.csr_indptr))
+            skeys = srows * n + np.asarray(solid.csr_indices, np.int64)
+            keys.append(skeys)
+        for idx in blocks:
+            idx = np.asarray(idx, np.int64)
+            dof = (3 * idx[..., None] + np.arange(3)).reshape(idx.shape[0], -1)
+            keys.append((dof[:, :, None] * n + dof[:, None, :]).ravel())
+        k = np.unique(np.concatenate(keys))
+        solid_slots = np.searchsorted(k, skeys) if solid is not None else np.zeros(0, np.int64)
+        rows, cols = k // n, k % n
+        parts = {}
+        for name, rsel, csel in (("ff", fd, fd), ("fa", fd, ad), ("af", ad, fd), ("aa", ad, ad)):
+            rmap = -np.ones(n, np.int64)
+            rmap[rsel] = np.arange(rsel.size)
+            cmap = -np.ones(n, np.int64)
+            cmap[csel] = np.arange(csel.size)
+            take = np.flatnonzero((rmap[rows] >= 0) & (cmap[cols] >= 0))
+            r, c = rmap[rows[take]], cmap[cols[take]]            # monotone maps: CSR order is kept
+            indptr = np.zeros(rsel.size + 1, np.int64)
+            np.cumsum(np.bincount(r, minlength=rsel.size), out=indptr[1:])
+            parts[name] = (indptr, c.astype(np.int32 if csel.size < 2 ** 31 else np.int64), take, (rsel.size, csel.size))
+        ip, ind, _, _ = parts["ff"]
+        ff_rows = _csr_rows(ip)
+        ff_diag = np.flatnonzero(ff_rows == ind)
+        assert ff_diag.size == fd.size
+        for a in (k, solid_slots, ff_diag, *(x for p in parts.values() for x in p[:3])):
+            a.setflags(write=False)
+        return cls(n, k, solid_slots, parts, ff_diag)
+
+    def scatter(self, U: np.ndarray, K: sp.csr_matrix, solid: bool) -> bool:
+        """U += K on this pattern; False (U unchanged) if K has an entry outside the pattern."""
+        if solid and K.nnz == self.solid_slots.size:
+            U[self.solid_slots] += K.data
+            return True
+        K = K.tocsr()
+        kk = _csr_rows(K.indptr) * self.n + K.indices
+        s = np.searchsorted(self.keys, kk)
+        if s.size and not np.array_equal(self.keys[np.minimum(s, self.keys.size - 1)], kk):
+            return False
+        if K.has_canonical_format:
+            U[s] += K.data
+        else:
+            np.add.at(U, s, K.data)
+        return True
+
+    def part(self, U: np.ndarray, name: str) -> sp.csr_matrix:
+        indptr, indices, take, shape = self.parts[name]
+        return sp.csr_matrix((U[take], indices, indptr), shape=shape)

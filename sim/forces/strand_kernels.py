@@ -14,7 +14,7 @@ import numpy as np
 import scipy.sparse as sp
 from numba import njit
 
-from sim.forces.springs import ConstantTension, StrandResult, StrandSet
+from sim.forces.springs import StrandResult, StrandSet
 
 
 @njit(cache=True, nogil=True)
@@ -93,10 +93,9 @@ def evaluate_strands_compiled(s: StrandSet, X: np.ndarray, tangent: bool = True,
     idx = np.ascontiguousarray(s.index, dtype=np.int64)
     npts = X.shape[0]
     ell, u, l = _geometry(X, idx)
-    if isinstance(s.law, ConstantTension):
-        W, T, dT = s.law.evaluate(l, scale)
-    else:
-        W, T, dT = s.law.evaluate(l)
+    W, T, dT = s.law.evaluate(l)
+    if scale != 1.0:                          # the gain on the law, as in the numpy path
+        W, T, dT = scale * W, scale * T, scale * dT
     T = np.ascontiguousarray(T, dtype=float)
     f = _forces(idx, u, T, npts)
     K = None

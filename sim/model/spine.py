@@ -25,7 +25,7 @@ from sim import fe
 from sim.bodies.multibody import Body, Multibody, PointFrame, build_multibody, mass_properties
 from sim.forces.contact import ContactElement, SDFGrid, build_sdf, extruded_facet, legacy_facet
 from sim.fe.kernels import compile_plan
-from sim.forces.elements import KERNELS, SolidElement
+from sim.forces.elements import KERNELS, SolidElement, TangentPattern
 from sim.forces.loads import BodyGravity, NodalGravity
 from sim.forces.strand_kernels import evaluate_strands_compiled
 from sim.forces.springs import (ConstantTension, FollowerPath, StrandElement, StrandSet, TableLaw,
@@ -71,7 +71,7 @@ class SpineOptions:
     follower: bool = True
     gravity: bool = True
     volumetric: str = "mean_dilatation"
-    kernels: str = "numpy"                        # element kernels: "compiled" (numba) | "numpy" (reference)
+    kernels: str = "compiled"                     # element kernels: "compiled" (numba) | "numpy" (reference)
 
     @classmethod
     def from_mapping(cls, cfg) -> "SpineOptions":
@@ -115,6 +115,7 @@ class Block:
     elements: tuple = ()             # point force elements (sim.forces.elements) summed on the points
     info: dict = field(default_factory=dict)
     fe_plan: object | None = None    # sim.fe.kernels.CompiledPlan of the solid (kernels="compiled"), else None
+    tangent_pattern: TangentPattern | None = None   # fixed-pattern assembly maps (kernels="compiled"), else None
 
     @property
     def n_free(self) -> int:
@@ -161,8 +162,9 @@ def make_block(mb: Multibody, name, kind, level, X0, body, free, n_fe, solid, st
     (body-frame coordinates from the reference positions), with its point force elements (solid,
     strands as ``strand_element``, nodal gravity, contact). ``bodies``: the carriers with unknowns
     the block touches (its rigid slots). ``kernels``: "compiled" builds the solid's compiled-kernel
-    plan once here (a block field, shared read-only by every evaluation) and gives the strands the
-    compiled evaluator; "numpy" keeps the reference path."""
+    plan and the fixed-pattern assembly maps (:class:`~sim.forces.elements.TangentPattern`) once
+    here (block fields, shared read-only by every evaluation) and gives the strands the compiled
+    evaluator; "numpy" keeps the reference path (sparse sums and fancy indexing in the solver)."""
     if kernels not in KERNELS:
         raise ValueError(f"{name}: kernels must be one of {KERNELS}, got {kernels!r}")
     body = np.asarray(body, np.int64)
@@ -186,8 +188,16 @@ def make_block(mb: Multibody, name, kind, level, X0, body, free, n_fe, solid, st
         elements.append(NodalGravity(mass))
     if contact is not None:
         elements.append(ContactElement(contact.nodes, contact.body, contact.grid, contact.k_node))
+    pattern = None
+    if compiled:
+        groups = [st.index for st in strands] + ([np.asarray(contact.nodes)[:, None]] if contact is not None else [])
+        pattern = TangentPattern.build(len(X0), solid, groups, _point_dofs(free), _point_dofs(att_dyn))
     return Block(name, kind, level, X0, body, local, np.asarray(free, np.int64), n_fe, solid, tuple(strands), contact,
-                 mass, damping, beta, tuple(dyn), att_dyn, slot, tuple(elements), info, plan)
+                 mass, damping, beta, tuple(dyn), att_dyn, slot, tuple(elements), info, plan, pattern)
+
+
+def _point_dofs(points) -> np.ndarray:
+    return (3 * np.asarray(points, np.int64)[:, None] + np.arange(3)).ravel()
 
 
 _HEX_FACES = np.array([[0, 1, 2, 3], [4, 5, 6, 7], [0, 1, 5, 4], [1, 2, 6, 5], [2, 3, 7, 6], [3, 0, 4, 7]])

@@ -41,7 +41,8 @@ import scipy.sparse.linalg as spla
 
 from sim.bodies.multibody import (Kinematics, absolute_difference, absolute_mass_matrix, apply_increment,
                                   difference_jacobian, kinematics, points_world, rigid_damping, skew)
-from sim.forces.elements import Context, ElementResult, InvertedElementError, StepInputs, pad_square, solid_forces
+from sim.forces.elements import (Context, ElementResult, InvertedElementError, SolidElement, StepInputs, pad_square,
+                                 solid_forces)
 from sim.forces.loads import LoadCase, applied_load_elements
 from sim.model.spine import SpineModel
 from sim.solver.sparse import SymmetricSolver, availability
@@ -91,7 +92,7 @@ class SolverOptions:
     predictor: bool = False
     overshoot: float = 0.5               # line search tolerance on G(α)/G(0), see _line_search
     alpha_rayleigh: float = ALPHA_RAYLEIGH
-    factorisation: str = "superlu"       # block K_ff back end, one of FACTORISATIONS
+    factorisation: str = "cholmod"       # block K_ff back end, one of FACTORISATIONS
 
     @classmethod
     def from_mapping(cls, cfg: Mapping) -> "SolverOptions":
@@ -218,16 +219,29 @@ def evaluate_block(model: SpineModel, ctx: Context, blk, u: np.ndarray, tangent:
     energy = 0.0
     results = [el.evaluate(ctx, X, tangent) for el in blk.elements]
     details = {el.name: r.detail for el, r in zip(blk.elements, results)}
+    solid_K = [isinstance(el, SolidElement) for el in blk.elements]
     if dyn is not None and blk.stiffness_damping > 0 and details.get("solid") is not None:
         results.append(_stiffness_damping(model, blk, ctx, X, details["solid"], dyn, index, tangent))
+        solid_K.append(True)
     for r in results:
         energy += r.energy
         if r.f is not None:
             f += r.f
-        if tangent and r.K is not None:
-            Kp = r.K if Kp is None else Kp + r.K
-    if tangent and Kp is None:
-        Kp = sp.csr_matrix((3 * npts, 3 * npts))
+    tp = blk.tangent_pattern if tangent else None
+    U = None
+    if tp is not None:                         # fixed pattern: scatter into one data array
+        U = np.zeros(tp.nnz)
+        for r, is_solid in zip(results, solid_K):
+            if r.K is not None and not tp.scatter(U, r.K, is_solid):
+                log.debug("%s: a tangent entry outside the fixed pattern; sparse assembly", blk.name)
+                U = None
+                break
+    if tangent and U is None:
+        for r in results:
+            if r.K is not None:
+                Kp = r.K if Kp is None else Kp + r.K
+        if Kp is None:
+            Kp = sp.csr_matrix((3 * npts, 3 * npts))
     free, att = blk.free, blk.att_dyn
     nbr = blk.n_rigid
     R_f = f[free].ravel().copy()
@@ -252,12 +266,19 @@ def evaluate_block(model: SpineModel, ctx: Context, blk, u: np.ndarray, tangent:
         data = np.concatenate([np.ones((na, 3, 1)), -Sr], axis=2)          # (na,3,4)
         cols = np.concatenate([cols_t[:, :, None], np.repeat(cols_r[:, None, :], 3, axis=1)], axis=2)
         G = sp.csr_matrix((data.ravel(), (rows, cols.ravel())), shape=(3 * na, nbr))
-        Kr = Kp[fd] if free.size else None
-        Ka = Kp[ad]
-        Kff = Kr[:, fd].tocsr() if free.size else sp.csr_matrix((0, 0))
-        Kfr = np.asarray((Kr[:, ad] @ G).todense()) if free.size else np.zeros((0, nbr))
-        Krf = np.asarray((G.T @ Ka[:, fd]).todense()) if free.size else np.zeros((nbr, 0))
-        Krr = np.asarray((G.T @ (Ka[:, ad] @ G)).todense())
+        if U is not None:                      # gathers onto the fixed part patterns
+            Gd = G.toarray()
+            Kff = tp.part(U, "ff")
+            Kfr = np.asarray(tp.part(U, "fa") @ Gd)
+            Krf = np.ascontiguousarray((tp.part(U, "af").T @ Gd).T)
+            Krr = Gd.T @ np.asarray(tp.part(U, "aa") @ Gd)
+        else:
+            Kr = Kp[fd] if free.size else None
+            Ka = Kp[ad]
+            Kff = Kr[:, fd].tocsr() if free.size else sp.csr_matrix((0, 0))
+            Kfr = np.asarray((Kr[:, ad] @ G).todense()) if free.size else np.zeros((0, nbr))
+            Krf = np.asarray((G.T @ Ka[:, fd]).todense()) if free.size else np.zeros((nbr, 0))
+            Krr = np.asarray((G.T @ (Ka[:, ad] @ G)).todense())
         for s in range(len(blk.bodies)):
             m = blk.att_slot == s
             Krr[6 * s + 3:6 * s + 6, 6 * s + 3:6 * s + 6] -= np.einsum("nij,njk->ik", skew(fa[m]), Sr[m])
@@ -314,7 +335,9 @@ def evaluate_block(model: SpineModel, ctx: Context, blk, u: np.ndarray, tangent:
         a = (v - dyn.udot_n[index]) / h
         R_f3 = ev.R_f.reshape(-1, 3)
         R_f3 -= m[:, None] * a + c[:, None] * v
-        if tangent:
+        if tangent and U is not None:          # in place: the pattern stays fixed
+            ev.Kff.data[tp.ff_diag] += np.repeat(m / h ** 2 + c / h, 3)
+        elif tangent:
             ev.Kff = (ev.Kff + sp.diags(np.repeat(m / h ** 2 + c / h, 3))).tocsr()
     return ev
 
@@ -501,7 +524,7 @@ def resolve_backend(ws: Workspace, requested: str) -> str:
     return used
 
 
-def factorise(model: SpineModel, ws: Workspace, asm: Assembly, backend: str = "superlu") -> Factors:
+def factorise(model: SpineModel, ws: Workspace, asm: Assembly, backend: str = SolverOptions.factorisation) -> Factors:
     """Per-block factors, Schur complements and the LU of the condensed rigid system.
 
     ``backend`` "superlu": a new SciPy SuperLU factor per block (no state); "cholmod": the block's

@@ -22,13 +22,18 @@ import pytest
 from _contact import push_facets_into_contact  # tests/sim helper module
 from conftest import segment_options
 from sim.bodies.multibody import kinematics
-from sim.forces.elements import StepInputs
+from sim.forces.elements import Context, StepInputs
 from sim.forces.loads import LoadCase, moment_in_load_frame
 from sim.model.spine import SpineOptions, build_spine_model
 from sim.solver import newton as solver
 from sim.solver.sparse import availability
 
 RTOL = 1e-10
+
+
+@pytest.fixture(scope="module")
+def seg_numpy(data, sdf_cache):
+    return build_spine_model(data, segment_options(sdf_cache, kernels="numpy"))
 
 
 @pytest.fixture(scope="module")
@@ -51,6 +56,11 @@ def _random_states(model, n, seed):
                         u=tuple(u + rng.normal(0, 2e-5, u.shape) for u in st.u))
         out.append(push_facets_into_contact(model, st, depth=0.05e-3))
     return out
+
+
+def _context(model, st, load):
+    kin = kinematics(model.mb, model.mb.model.createData(), st.q)
+    return Context(kin, model.mb, load, StepInputs(1.0))
 
 
 def _force_scale(blk, ev) -> tuple[float, float]:
@@ -99,15 +109,16 @@ def _worst(errs) -> float:
     return max(v for e in errs.values() for v in e.values())
 
 
-def test_segment_compiled_model_has_plans_built_once(seg, seg_compiled):
+def test_segment_compiled_model_has_plans_built_once(seg_numpy, seg_compiled):
     for blk in seg_compiled.blocks:
         if blk.solid is not None:
             assert blk.fe_plan is not None and blk.elements[0].plan is blk.fe_plan
             assert blk.fe_plan.n_elements == blk.solid.n_elements
-    assert all(blk.fe_plan is None for blk in seg.blocks)
+    assert all(blk.fe_plan is None for blk in seg_numpy.blocks)
 
 
-def test_segment_residual_and_tangent_agree_on_random_states(seg, seg_compiled):
+def test_segment_residual_and_tangent_agree_on_random_states(seg_numpy, seg_compiled):
+    seg = seg_numpy
     load = LoadCase(moment_Nm=(0.5, 2.0, -0.3), moment_body="L4", follower_N=300.0)
     for st in _random_states(seg, 3, seed=11):
         errs = _compare(seg, seg_compiled, st, load, StepInputs(1.0))
@@ -117,12 +128,19 @@ def test_segment_residual_and_tangent_agree_on_random_states(seg, seg_compiled):
         asm = solver.assemble(seg_compiled, solver.new_workspace(seg_compiled), st, load, StepInputs(1.0),
                               tangent=False)
         T = asm.blocks[0].strands["CF"].tension
+        # the compiled model's tangent was gathered on its fixed pattern (no sparse fallback)
+        for blk in seg_compiled.blocks:
+            if blk.n_free:
+                ev = solver.evaluate_block(seg_compiled, _context(seg_compiled, st, load), blk,
+                                           st.u[seg_compiled.blocks.index(blk)])
+                assert ev.Kff.nnz == blk.tangent_pattern.parts["ff"][2].size
         assert (T > 0).any() and (T == 0).any()
         assert any(int(np.sum(ev.contact.d < 0)) > 0 for ev in asm.blocks if ev.contact is not None)
 
 
-def test_segment_dynamic_residual_and_tangent_agree(seg, seg_compiled):
+def test_segment_dynamic_residual_and_tangent_agree(seg_numpy, seg_compiled):
     """Backward-Euler terms, including the facets' stiffness damping (second solid evaluation at t_n)."""
+    seg = seg_numpy
     rng = np.random.default_rng(5)
     st_n, st = _random_states(seg, 2, seed=12)
     st_n = st_n.replace(V=rng.normal(0, 1e-2, seg.n_rigid), udot=tuple(rng.normal(0, 1e-2, u.shape) for u in st_n.u))
@@ -152,6 +170,8 @@ def test_static_solve_with_cholmod_and_superlu_reach_the_same_state(seg_compiled
             assert ws.backend == ("cholmod", "cholmod")
             assert len(ws.solvers) == sum(1 for b in seg_compiled.blocks if b.n_free)
             assert all(S.stats["factorisations"] >= 1 and S.backend == "cholmod" for S in ws.solvers.values())
+            # fixed K_ff patterns: one symbolic analysis per block for the whole solve, no SuperLU fallback
+            assert all(S.stats["reanalyses"] == 0 and S.stats["fallbacks"] == 0 for S in ws.solvers.values())
         else:
             assert ws.solvers == {}
         res[o.factorisation] = st
@@ -193,7 +213,7 @@ def test_cholmod_factors_are_per_workspace_and_stale_factors_are_refused(seg_com
 @pytest.mark.slow
 def test_full_model_residual_and_tangent_agree(data, sdf_cache):
     """The full L1–S1 model (five discs, ten facets, follower path) at one random state."""
-    o = SpineOptions(sdf_spacing_m=0.5e-3, sdf_cache_dir=sdf_cache)
+    o = SpineOptions(sdf_spacing_m=0.5e-3, sdf_cache_dir=sdf_cache, kernels="numpy")
     full_n = build_spine_model(data, o)
     full_c = build_spine_model(data, dataclasses.replace(o, kernels="compiled"))
     load = LoadCase(moment_Nm=moment_in_load_frame(full_n, 5.0, "flexion"), follower_N=500.0)

@@ -77,7 +77,7 @@ properties:
     description: modified Newton - refactorise when the residual drops by less than this factor
   factorisation:
     enum: [cholmod, superlu]
-    default: superlu
+    default: cholmod
     description: >
       sparse factorisation of the per-block free-free tangents K_ff: CHOLMOD supernodal Cholesky
       (cvxopt's bundled SuiteSparse; symbolic analysis once per block and workspace; falls back to
@@ -85,7 +85,7 @@ properties:
       SuperLU (the reference path)
   kernels:
     enum: [compiled, numpy]
-    default: numpy
+    default: compiled
     description: >
       element kernels of the FE solids and strands: numba-compiled loops (sim.fe.kernels,
       sim.forces.strand_kernels; same results to round-off) or the numpy reference path
