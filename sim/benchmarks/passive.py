@@ -1,26 +1,30 @@
-"""Performance figures of the passive L1–S1 model: ``python -m sim.benchmarks.passive [--geometry DIR] [--out JSON]``.
+"""Performance figures of the passive L1–S1 model: ``python -m sim.benchmarks.passive [--out JSON]`` (``make bench``).
 
-Prints the number of unknowns, the time of one residual+tangent assembly, one factorisation
-(per-block splu + Schur complements), one condensed solve, one Newton iteration, a complete
-7.5 N m flexion + 500 N follower-load static solve from the reference state (time, iterations,
-peak traced memory) and implicit backward-Euler steps (first step, and steps reusing factors).
-Also per-block sizes and times, to show what dominates and how it scales with the element count.
+Today's path (numpy element kernels, SciPy SuperLU) and the new path (numba-compiled kernels on a
+fixed tangent pattern, CHOLMOD with the symbolic analysis kept per block) are measured in the same
+run, each in its own spawned process (so the peak memory is per path): one residual-only assembly,
+one residual + tangent assembly, one factorisation of all blocks with the condensation (the first,
+with CHOLMOD's symbolic analyses, separately), one condensed solve, a complete 7.5 N m flexion +
+500 N follower-load static solve from the reference state (time, iterations, RSS growth) and
+implicit backward-Euler steps (first step, and steps reusing factors). "Where the time goes": the
+workspace's phase timers (residual, tangent, factorisation, solve, other) per static solve and per
+implicit step. The targets table gives today / new / ratio / target per figure. The machine's
+load average (before and after) is recorded with the figures; nothing here is a timed assertion.
 """
 from __future__ import annotations
 
 import argparse
-import json
+import dataclasses
 import logging
+import multiprocessing
+import os
 import resource
 import time
-import tracemalloc
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
-
-import dataclasses
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from preprocessing.core.fileio import write_json
 from preprocessing.passive.passive_model import load_passive_spine
@@ -51,22 +55,47 @@ def _t(f, *a, repeat=1, **k):
     return best, out
 
 
-def run(geometry: str | Path, options: SpineOptions = SpineOptions(), steps: int = 5, h: float = 0.01,
-        moment_Nm: float = 7.5, follower_N: float = 500.0) -> dict:
-    out: dict = {}
+#: the two paths compared in one run: today's reference (numpy kernels, SuperLU) and the new one
+PATHS = {"today": ("numpy", "superlu"), "new": ("compiled", "cholmod")}
+
+#: figure -> (key in the per-path results, target [s]) of the performance targets table
+TARGETS = {"residual only, full L1-S1 model": ("assembly_residual_only_s", 0.010),
+           "residual + tangent": ("assembly_residual_tangent_s", 0.060),
+           "factorisation (5 discs + condensation)": ("factorisation_s", 0.25),
+           "implicit step, reused factors (passive)": ("implicit_step_reuse_mean_s", 0.05),
+           "static solve 7.5 N m + 500 N": ("static_solve_s", 8.0)}
+
+_PHASES = ("residual_s", "tangent_s", "factorisation_s", "solve_s")
+
+
+def _phases(stats: dict, stats0: dict, total: float, n: int) -> dict:
+    """Seconds per unit (n units) spent in residual-only assembly, residual + tangent assembly,
+    factorisation and condensed solves, the rest ("other": line search bookkeeping, kinematics,
+    state updates), and the counts."""
+    out = {k: (stats[k] - stats0.get(k, 0.0)) / n for k in _PHASES}
+    out["other_s"] = total / n - sum(out.values())
+    out["total_s"] = total / n
+    for k in ("assemblies", "factorisations", "solves"):
+        out[k] = (stats[k] - stats0.get(k, 0)) / n
+    return out
+
+
+def path_figures(geometry: str, options: SpineOptions, kernels: str, factorisation: str, steps: int, h: float,
+                 moment_Nm: float, follower_N: float) -> dict:
+    """All figures of one path (element kernels, factorisation back end), in the calling process."""
+    out: dict = {"kernels": kernels, "factorisation": factorisation}
     t0 = time.perf_counter()
     data = load_passive_spine(geometry)
     out["load_data_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    model = build_spine_model(data, options)
+    model = build_spine_model(data, dataclasses.replace(options, kernels=kernels))
     out["build_model_s"] = time.perf_counter() - t0
     out["rigid_dofs"] = model.n_rigid
     out["free_fe_dofs"] = model.n_free_dofs
-    out["total_dofs"] = model.n_rigid + model.n_free_dofs
     out["disc_elements"] = int(sum(b.solid.n_elements for b in model.blocks if b.kind == "disc"))
     out["facet_elements"] = int(sum(b.solid.n_elements for b in model.blocks if b.kind == "facet"))
     # 3 load steps: 22 factorisations for 7.5 N m flexion + 500 N FL from the reference (4: 27, 2: 54 with cut-backs)
-    opts = solver.SolverOptions(load_steps=3)
+    opts = solver.SolverOptions(load_steps=3, factorisation=factorisation)
     t0 = time.perf_counter()
     ref, rref = solver.reference_state(model, solver.new_workspace(model), opts)
     out["reference_solve_s"] = time.perf_counter() - t0
@@ -74,28 +103,15 @@ def run(geometry: str | Path, options: SpineOptions = SpineOptions(), steps: int
     ws = solver.new_workspace(model)
     load = LoadCase("flexion+FL", moment_Nm=moment_in_load_frame(model, moment_Nm, "flexion"), follower_N=follower_N)
     half = StepInputs(load_factor=0.5)
+    out["assembly_residual_only_s"], _ = _t(solver.assemble, model, ws, ref, load, half, False, repeat=5)
     out["assembly_residual_tangent_s"], asm = _t(solver.assemble, model, ws, ref, load, half, True, repeat=3)
-    out["assembly_residual_only_s"], _ = _t(solver.assemble, model, ws, ref, load, half, False, repeat=3)
-    out["factorisation_s"], fac = _t(solver.factorise, model, ws, asm, repeat=2)
-    out["condensed_solve_s"], _ = _t(solver.solve_condensed, model, ws, fac, asm.R_r, [e.R_f for e in asm.blocks],
-                                     repeat=3)
-    # per-block figures
-    blocks = []
-    for blk, ev in zip(model.blocks, asm.blocks):
-        if blk.solid is None:
-            continue
-        ta, _ = _t(fe.evaluate, blk.solid, ev.X[:blk.n_fe], True, repeat=2)
-        tf, lu = _t(solver.factorise_block, ev.Kff, repeat=2)
-        tc, _ = _t(spla.splu, ev.Kff.tocsc(), repeat=1)
-        blocks.append({"block": blk.name, "elements": blk.solid.n_elements, "free_dofs": 3 * blk.n_free,
-                       "fe_evaluate_s": ta, "splu_s": tf, "splu_colamd_s": tc,
-                       "lu_nnz": int(lu.L.nnz + lu.U.nnz)})
-    out["blocks"] = blocks
-    o1 = dataclasses.replace(opts, max_iterations=1, tol_force_N=0.0)
     t0 = time.perf_counter()
-    solver.newton(model, solver.new_workspace(model), ref, load, StepInputs(load_factor=0.25), o1)
-    out["newton_iteration_s"] = time.perf_counter() - t0
-    # full static solve (timed untraced: tracemalloc slows numpy-heavy code by ~40 %)
+    solver.factorise(model, ws, asm, factorisation)
+    out["factorisation_first_s"] = time.perf_counter() - t0          # incl. CHOLMOD's symbolic analyses
+    out["factorisation_s"], fac = _t(solver.factorise, model, ws, asm, factorisation, repeat=3)
+    out["condensed_solve_s"], _ = _t(solver.solve_condensed, model, ws, fac, asm.R_r, [e.R_f for e in asm.blocks],
+                                     repeat=5)
+    # full static solve
     ws2 = solver.new_workspace(model)
     rss0 = _rss_MB()
     t0 = time.perf_counter()
@@ -105,18 +121,22 @@ def run(geometry: str | Path, options: SpineOptions = SpineOptions(), steps: int
     out["static_converged"] = r.converged
     out["static_load_steps"] = r.steps
     out["static_iterations"] = r.iterations
-    out["static_iterations_per_step"] = r.iterations / max(r.steps, 1)
-    out["static_residual_histories"] = [h["history"] for h in r.history]
-    out["static_stats"] = dict(ws2.stats)
+    out["static_residual_histories"] = [x["history"] for x in r.history]
+    out["static_where_the_time_goes"] = _phases(ws2.stats, {}, out["static_solve_s"], 1)
     # implicit steps: forward-dynamic use, the load ramped over 500 steps from the reference state at rest
     ws3 = solver.new_workspace(model)
     st3 = ref
     times, iters, refs = [], [], []
+    stats1, t_reuse = None, 0.0
     for k in range(1, steps + 1):
+        if k == 2:
+            stats1 = dict(ws3.stats)
         st3, info = solver.implicit_step(model, ws3, st3, load, StepInputs(load_factor=k / 500.0, h=h), opts)
         times.append(info.seconds)
         iters.append(info.iterations)
         refs.append(info.refactorisations)
+        if k >= 2:
+            t_reuse += info.seconds
     out["implicit_step_h_s"] = h
     out["implicit_step_load_ramp"] = "lambda = k/500 (7.5 N m flexion + 500 N FL)"
     out["implicit_step_first_s"] = times[0]
@@ -124,19 +144,37 @@ def run(geometry: str | Path, options: SpineOptions = SpineOptions(), steps: int
     out["implicit_step_seconds"] = times
     out["implicit_step_iterations"] = iters
     out["implicit_step_refactorisations"] = refs
-    # peak memory of the same computations, traced separately (Python/numpy allocations)
-    tracemalloc.start()
-    solver.solve_static(model, solver.new_workspace(model), ref, load, opts, lam_start=0.0, lam_end=1.0)
-    out["static_peak_traced_MB"] = tracemalloc.get_traced_memory()[1] / 2 ** 20
-    tracemalloc.reset_peak()
-    ws4, st4 = solver.new_workspace(model), ref
-    for k in range(1, 3):
-        st4, _ = solver.implicit_step(model, ws4, st4, load, StepInputs(load_factor=k / 500.0, h=h), opts)
-    out["implicit_step_peak_traced_MB"] = tracemalloc.get_traced_memory()[1] / 2 ** 20
-    tracemalloc.stop()
-    out["peak_rss_MB"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024   # incl. SDF building
-    out["targets"] = {"static_solve_s": 30.0, "implicit_step_s": 0.5}
-    out["scaling"] = scaling()
+    if stats1 is not None:
+        out["implicit_step_where_the_time_goes"] = _phases(ws3.stats, stats1, t_reuse, steps - 1)
+    out["cholmod_reanalyses"] = int(sum(S.stats["reanalyses"] for w in (ws, ws2, ws3) for S in w.solvers.values()))
+    out["cholmod_fallbacks"] = int(sum(S.stats["fallbacks"] for w in (ws, ws2, ws3) for S in w.solvers.values()))
+    out["peak_rss_MB"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024   # whole process, incl. SDF grids
+    return out
+
+
+def run(geometry: str | Path, options: SpineOptions = SpineOptions(), steps: int = 5, h: float = 0.01,
+        moment_Nm: float = 7.5, follower_N: float = 500.0, with_scaling: bool = False) -> dict:
+    """Today's path and the new path measured in the same run, each in its own (spawned) process so
+    that the peak memory is per path; returns both, their ratios and the targets table."""
+    out: dict = {"machine": {"cpus": os.cpu_count(), "load_average_1_5_15": list(os.getloadavg())}}
+    ctx = multiprocessing.get_context("spawn")
+    for name, (kernels, fac) in PATHS.items():
+        with ProcessPoolExecutor(max_workers=1, mp_context=ctx) as ex:
+            out[name] = ex.submit(path_figures, str(geometry), options, kernels, fac, steps, h, moment_Nm,
+                                  follower_N).result()
+        log.info("%s path (%s kernels, %s): static solve %.1f s", name, kernels, fac, out[name]["static_solve_s"])
+    out["machine"]["load_average_after"] = list(os.getloadavg())
+    table = []
+    for fig, (key, target) in TARGETS.items():
+        a, b = out["today"][key], out["new"][key]
+        table.append({"figure": fig, "key": key, "today_s": a, "new_s": b, "ratio_today_over_new": a / b,
+                      "target_s": target, "met": bool(b <= target)})
+    out["targets"] = table
+    out["where_the_time_goes"] = {p: {"static_solve": out[p]["static_where_the_time_goes"],
+                                      "implicit_step": out[p].get("implicit_step_where_the_time_goes")}
+                                  for p in PATHS}
+    if with_scaling:
+        out["scaling"] = scaling()
     return out
 
 
@@ -162,22 +200,29 @@ def scaling(sizes=(12, 17, 24, 34), layers: int = 6) -> list[dict]:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--geometry", default="resources/vhp_lss/geometry")
-    p.add_argument("--out", default=None, help="write the figures as JSON here")
+    p.add_argument("--sdf-cache", default="results/passive/sdf_grids",
+                   help="directory of the signed-distance grids (rule passive_sdf_grids; built here if missing)")
+    p.add_argument("--steps", type=int, default=5, help="implicit steps timed")
+    p.add_argument("--scaling", action="store_true", help="also time structured disc-like slabs of growing size")
+    p.add_argument("--out", default="results/passive/benchmark.json", help="write the figures as JSON here")
     a = p.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
-    res = run(a.geometry)
-    for k, v in res.items():
-        if k in ("blocks", "static_residual_histories", "scaling"):
-            continue
-        print(f"{k:36s} {v}")
-    print("per block:")
-    for b in res["blocks"]:
-        print("  {block:12s} elements {elements:5d} free dofs {free_dofs:5d} fe.evaluate {fe_evaluate_s:.3f} s"
-              "  splu {splu_s:.3f} s (COLAMD {splu_colamd_s:.3f} s)  nnz(LU) {lu_nnz}".format(**b))
-    print("scaling of one disc-like block (structured slab, 6 layers):")
-    for b in res["scaling"]:
-        print("  elements {elements:6d} free dofs {free_dofs:6d} evaluate+tangent {evaluate_tangent_s:.3f} s"
-              "  splu {splu_s:.3f} s  nnz(LU) {lu_nnz}".format(**b))
+    Path(a.sdf_cache).mkdir(parents=True, exist_ok=True)
+    res = run(a.geometry, SpineOptions(sdf_cache_dir=a.sdf_cache), steps=a.steps, with_scaling=a.scaling)
+    print(f"machine: {res['machine']}")
+    print(f"{'figure':42s} {'today':>9s} {'new':>9s} {'ratio':>6s} {'target':>8s}")
+    for r in res["targets"]:
+        print(f"{r['figure']:42s} {r['today_s']:9.4f} {r['new_s']:9.4f} {r['ratio_today_over_new']:6.2f} "
+              f"{r['target_s']:8.3f}")
+    print("where the time goes (s per static solve / per implicit step with reused factors):")
+    for p_, w in res["where_the_time_goes"].items():
+        for unit, ph in w.items():
+            if ph:
+                print(f"  {p_:6s} {unit:14s} " + "  ".join(f"{k[:-2]} {ph[k]:.3f}" for k in
+                                                           ("residual_s", "tangent_s", "factorisation_s",
+                                                            "solve_s", "other_s", "total_s")))
+    for p_ in PATHS:
+        print(f"  {p_:6s} peak RSS {res[p_]['peak_rss_MB']:.0f} MB")
     if a.out:
         write_json(a.out, res)
     return 0

@@ -132,7 +132,9 @@ class Workspace:
     factors: object = None
     prev: tuple | None = None            # (load name, λ, q, u) of the previous converged load step
     fe_executor: object = None
-    stats: dict = field(default_factory=lambda: {"factorisations": 0, "assemblies": 0, "solves": 0})
+    stats: dict = field(default_factory=lambda: {"factorisations": 0, "assemblies": 0, "solves": 0,
+                                                 "residual_s": 0.0, "tangent_s": 0.0, "factorisation_s": 0.0,
+                                                 "solve_s": 0.0})
     solvers: dict = field(default_factory=dict)     # block index -> SymmetricSolver (CHOLMOD)
     backend: tuple | None = None         # (requested, used) factorisation back end, resolved once
 
@@ -418,6 +420,7 @@ def assemble(model: SpineModel, ws: Workspace, state: State, load: LoadCase, inp
     """Residual (and tangent) of all force elements at ``state`` (configuration q, u) for the load
     case and inputs (default: the state's load factor); ``derivatives``: input names whose ∂R/∂input
     is collected in ``Assembly.dR``."""
+    t0 = time.perf_counter()
     mb = model.mb
     inputs = _inputs(state, inputs)
     kin = kinematics(mb, ws.data, state.q)
@@ -467,6 +470,7 @@ def assemble(model: SpineModel, ws: Workspace, state: State, load: LoadCase, inp
             D = difference_jacobian(dyn.kin_n, kin, mb)
             K += (dyn.M / dyn.h ** 2 + dyn.C / dyn.h) @ D
     ws.stats["assemblies"] += 1
+    ws.stats["tangent_s" if tangent else "residual_s"] += time.perf_counter() - t0
     return Assembly(kin, evs, R, K, float(energy), dR)
 
 
@@ -536,6 +540,7 @@ def factorise(model: SpineModel, ws: Workspace, asm: Assembly, backend: str = So
     0.41 s instead of 0.67 s, but scipy 1.17's ``splu`` called from worker threads never returns the
     factor memory (+120 MB per call, measured; 14 GB after six static solves). Parallelism comes
     from independent load cases in processes (sim.studies.rom ``workers``)."""
+    t0 = time.perf_counter()
     used = resolve_backend(ws, backend)
     n = model.n_rigid
     A = asm.K_ext.copy()
@@ -555,12 +560,14 @@ def factorise(model: SpineModel, ws: Workspace, asm: Assembly, backend: str = So
         if idx.size:
             A[np.ix_(idx, idx)] += S
     ws.stats["factorisations"] += 1
+    ws.stats["factorisation_s"] += time.perf_counter() - t0
     return Factors(lus, Zs, Krfs, sla.lu_factor(A) if n else None, tokens)
 
 
 def solve_condensed(model: SpineModel, ws: Workspace, fac: Factors, R_r: np.ndarray, R_f: list):
     """Solve K (δ_r, δu) = (R_r, R_f) by condensation; R_r (6n,) or (6n, m), R_f one (3n_f,) or
     (3n_f, m) array per block. Returns (δ_r, [δu per block, shaped (n_f, 3) or (3n_f, m)])."""
+    t0 = time.perf_counter()
     r = np.array(R_r, float, copy=True)
     matrix = r.ndim == 2
     ys = []
@@ -584,6 +591,7 @@ def solve_condensed(model: SpineModel, ws: Workspace, fac: Factors, R_r: np.ndar
         else:
             du.append(np.zeros((0,) + ((r.shape[1],) if matrix else (3,))))
     ws.stats["solves"] += 1
+    ws.stats["solve_s"] += time.perf_counter() - t0
     return dr, du
 
 
