@@ -41,7 +41,8 @@ from preprocessing.core.fileio import write_json
 from preprocessing.passive.passive_model import load_passive_spine
 from sim.fe.assembly import evaluate
 from sim.fe.kernels import compile_plan, evaluate_compiled
-from sim.forces.loads import LoadCase, load_scales, moment_in_load_frame
+from sim.forces.elements import StepInputs
+from sim.forces.loads import LoadCase, moment_in_load_frame
 from sim.forces.springs import evaluate_strands
 from sim.forces.strand_kernels import evaluate_strands_compiled
 from sim.model.spine import SpineOptions, build_spine_model
@@ -154,7 +155,7 @@ def _sum(rows, key, field="min_s"):
 
 def strand_figures(model, asm, load, lam, repeat: int) -> dict:
     sets = [(s, ev.X) for blk, ev in zip(model.blocks, asm.blocks) for s in blk.strands]
-    scales = load_scales(load, lam)
+    scales = {"FL": (lam if load.follower_ramped else 1.0) * float(load.follower_N)}   # FollowerPath's gain
 
     def run(fn, tan):
         for s, X in sets:
@@ -231,13 +232,14 @@ def factorisation_figures(model, asm, repeat: int, leak_repeats: int) -> dict:
 def implicit_figures(model, ref, load, steps: int = 5, h: float = 0.01) -> dict:
     """Backward-Euler steps along the λ = k/500 ramp from the reference state (numpy FE, SuperLU), with
     the assemblies / factorisations / condensed solves each step made (``state.stats`` differences)."""
-    st = solver.clone_state(ref)
+    ws, st = solver.new_workspace(model), ref
+    opts = solver.SolverOptions(factorisation="superlu")
     rows = []
     for k in range(1, steps + 1):
-        before = dict(st.stats)
-        info = solver.implicit_step(model, st, load, k / 500.0, h, solver.SolverOptions())
+        before = dict(ws.stats)
+        st, info = solver.implicit_step(model, ws, st, load, StepInputs(load_factor=k / 500.0, h=h), opts)
         rows.append({"seconds": info.seconds, "iterations": info.iterations,
-                     **{key: st.stats[key] - before.get(key, 0) for key in ("assemblies", "factorisations", "solves")}})
+                     **{key: ws.stats[key] - before.get(key, 0) for key in ("assemblies", "factorisations", "solves")}})
     return {"h_s": h, "steps": rows}
 
 
@@ -248,22 +250,23 @@ def run(geometry: str | Path, sdf_cache: str | None, repeat: int = 5, leak_repea
     if compile_probe:
         out["numba_compile"] = compile_times(root)
     data = load_passive_spine(geometry)
-    model = build_spine_model(data, SpineOptions(sdf_cache_dir=sdf_cache))
-    opts = solver.SolverOptions()
-    ref, _ = solver.reference_state(model, opts)
-    st = solver.clone_state(ref)
+    model = build_spine_model(data, SpineOptions(sdf_cache_dir=sdf_cache, kernels="numpy"))
+    opts = solver.SolverOptions(factorisation="superlu")
+    ref, _ = solver.reference_state(model, solver.new_workspace(model), opts)
+    ws, st = solver.new_workspace(model), ref
     lam = 0.5
+    inp = StepInputs(load_factor=lam)
     load = LoadCase("flexion+FL", moment_Nm=moment_in_load_frame(model, 7.5, "flexion"), follower_N=500.0)
     out["state"] = "reference state, 7.5 N m flexion + 500 N follower load at lambda = 0.5"
     out["total_dofs"] = model.n_rigid + model.n_free_dofs
-    asm = solver.assemble(model, st, load, lam, True)
+    asm = solver.assemble(model, ws, st, load, inp, True)
     out["load_average_fe"] = list(os.getloadavg())
     fe = fe_figures(model, asm, repeat)
     out["fe"] = fe
     rows = fe["blocks"]
     out["strands"] = strand_figures(model, asm, load, lam, repeat)
-    out["assemble_numpy"] = {"residual": _time(lambda: solver.assemble(model, st, load, lam, False), repeat),
-                             "tangent": _time(lambda: solver.assemble(model, st, load, lam, True), repeat)}
+    out["assemble_numpy"] = {"residual": _time(lambda: solver.assemble(model, ws, st, load, inp, False), repeat),
+                             "tangent": _time(lambda: solver.assemble(model, ws, st, load, inp, True), repeat)}
     proj = {}
     for key in ("residual", "tangent"):
         rest = out["assemble_numpy"][key]["min_s"] - _sum(rows, f"numpy_{key}")
@@ -271,9 +274,10 @@ def run(geometry: str | Path, sdf_cache: str | None, repeat: int = 5, leak_repea
     out["assemble_projected_compiled"] = proj
     out["kff_extraction"] = extraction_figures(model, asm, repeat)
     out["load_average_factorisation"] = list(os.getloadavg())
-    out["factorise_newton"] = _time(lambda: solver.factorise(model, asm, st), 2)
-    fac = solver.factorise(model, asm, st)
-    out["solve_condensed_newton"] = _time(lambda: solver.solve_condensed(model, asm, fac, st), repeat)
+    out["factorise_newton"] = _time(lambda: solver.factorise(model, ws, asm, "superlu"), 2)
+    fac = solver.factorise(model, ws, asm, "superlu")
+    R_f = [e.R_f for e in asm.blocks]
+    out["solve_condensed_newton"] = _time(lambda: solver.solve_condensed(model, ws, fac, asm.R_r, R_f), repeat)
     out["factorisation"] = factorisation_figures(model, asm, repeat, leak_repeats)
     out["implicit_steps"] = implicit_figures(model, ref, load)
     out["load_average_end"] = list(os.getloadavg())

@@ -221,3 +221,17 @@ def test_full_model_residual_and_tangent_agree(data, sdf_cache):
     errs = _compare(full_n, full_c, st, load, StepInputs(0.7))
     print({k: f"{_worst({k: e}):.1e}" for k, e in errs.items()})
     assert _worst(errs) < RTOL, errs
+
+
+def test_cholmod_missing_falls_back_to_superlu_with_a_warning(seg_compiled, monkeypatch, caplog):
+    monkeypatch.setattr(solver, "availability", lambda: {"superlu": None, "cholmod": "package cvxopt not installed"})
+    ws = solver.new_workspace(seg_compiled)
+    asm = solver.assemble(seg_compiled, ws, solver.initial_state(seg_compiled), LoadCase())
+    with caplog.at_level("WARNING", logger="sim.solver.newton"):
+        fac = solver.factorise(seg_compiled, ws, asm, "cholmod")
+    assert ws.backend == ("cholmod", "superlu") and ws.solvers == {}
+    assert "unavailable" in caplog.text
+    dr, _ = solver.solve_condensed(seg_compiled, ws, fac, asm.R_r, [ev.R_f for ev in asm.blocks])
+    assert np.all(np.isfinite(dr))
+    with pytest.raises(ValueError, match="factorisation must be one of"):
+        solver.factorise(seg_compiled, solver.new_workspace(seg_compiled), asm, "pardiso")
