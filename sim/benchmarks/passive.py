@@ -2,7 +2,7 @@
 
 Today's path (numpy element kernels, SciPy SuperLU) and the new path (numba-compiled kernels on a
 fixed tangent pattern, CHOLMOD with the symbolic analysis kept per block) are measured in the same
-run, each in its own spawned process (so the peak memory is per path): one residual-only assembly,
+run, each in its own forked process (so the peak memory is per path): one residual-only assembly,
 one residual + tangent assembly, one factorisation of all blocks with the condensation (the first,
 with CHOLMOD's symbolic analyses, separately), one condensed solve, a complete 7.5 N m flexion +
 500 N follower-load static solve from the reference state (time, iterations, RSS growth) and
@@ -154,10 +154,12 @@ def path_figures(geometry: str, options: SpineOptions, kernels: str, factorisati
 
 def run(geometry: str | Path, options: SpineOptions = SpineOptions(), steps: int = 5, h: float = 0.01,
         moment_Nm: float = 7.5, follower_N: float = 500.0, with_scaling: bool = False) -> dict:
-    """Today's path and the new path measured in the same run, each in its own (spawned) process so
-    that the peak memory is per path; returns both, their ratios and the targets table."""
+    """Today's path and the new path measured in the same run, each in its own process so that the
+    peak memory is per path; returns both, their ratios and the targets table. The processes are
+    forked (not spawned: a spawned child would re-run the calling script, e.g. a Snakemake script,
+    as its main module); the caller has loaded no data and the children build their own model."""
     out: dict = {"machine": {"cpus": os.cpu_count(), "load_average_1_5_15": list(os.getloadavg())}}
-    ctx = multiprocessing.get_context("spawn")
+    ctx = multiprocessing.get_context("fork")
     for name, (kernels, fac) in PATHS.items():
         with ProcessPoolExecutor(max_workers=1, mp_context=ctx) as ex:
             out[name] = ex.submit(path_figures, str(geometry), options, kernels, fac, steps, h, moment_Nm,
