@@ -17,6 +17,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from _contact import push_facets_into_contact  # tests/sim helper module
@@ -27,6 +28,7 @@ from sim.forces.loads import LoadCase, moment_in_load_frame
 from sim.model.spine import SpineOptions, build_spine_model
 from sim.solver import newton as solver
 from sim.solver.sparse import availability
+from sim.studies.rom import RomCase, run_rom
 
 RTOL = 1e-10
 
@@ -235,3 +237,18 @@ def test_cholmod_missing_falls_back_to_superlu_with_a_warning(seg_compiled, monk
     assert np.all(np.isfinite(dr))
     with pytest.raises(ValueError, match="factorisation must be one of"):
         solver.factorise(seg_compiled, solver.new_workspace(seg_compiled), asm, "pardiso")
+
+
+@pytest.mark.slow
+def test_forked_rom_workers_give_the_serial_rows(seg_compiled):
+    """CHOLMOD solvers live in per-case workspaces: two forked workers (after the parent factorised in
+    its own workspace for the reference state) reproduce the serial rows exactly."""
+    opts = solver.SolverOptions(factorisation="cholmod")
+    ref, _ = solver.reference_state(seg_compiled, solver.new_workspace(seg_compiled), opts)
+    cases = [RomCase("pure_flexion", "flexion", 2.0, 0.0), RomCase("pure_extension", "extension", 2.0, 0.0)]
+    serial = run_rom(seg_compiled, ref, cases, opts, n_output=1, workers=1)
+    forked = run_rom(seg_compiled, ref, cases, opts, n_output=1, workers=2)
+    cols = [c for c in serial.columns if c != "seconds"]
+    assert serial.converged.all()
+    pd.testing.assert_frame_equal(serial[cols].sort_values(["case", "level"]).reset_index(drop=True),
+                                  forked[cols].sort_values(["case", "level"]).reset_index(drop=True))
