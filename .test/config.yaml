@@ -10,7 +10,7 @@ reference_data:
 
 passive:
   # Passive hybrid FE-MB L1-S1 model (Remus et al. 2021; docs/passive.md; schema workflow/schemas/passive.schema.yaml).
-  moment_Nm: 7.5                        # ROM pure moments on L1
+  moment_Nm: 2.5                        # test: a small moment (one increment converges quickly)
   follower_N: 500.0                     # follower load of the FL_ cases
   combined_modes: true                  # combined-mode ROM cases (unverified assignment)
   cases: [pure_flexion]                 # test: one ROM case
@@ -24,7 +24,7 @@ passive:
   kernels: compiled                     # element kernels: compiled (numba) | numpy (reference)
   contact_stiffness_Pa_per_m: 1.0e+11   # facet penalty per area
   facet_variant: v2_extruded            # v2_extruded | v1_legacy
-  sdf_spacing_m: 0.25e-3
+  sdf_spacing_m: 0.5e-3                 # test: coarser contact grids (8x fewer points)
   sdf_margin_m: 5.0e-3                  # SDF grid = contact nodes' box + margin
   compression_force_N: 1000.0           # isolated L4/5 IDP check
   benchmark_steps: 2                    # test (schema minimum)

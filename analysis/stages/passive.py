@@ -6,7 +6,6 @@ filled in): every key is present, no fallbacks here.
 from __future__ import annotations
 
 import dataclasses
-import json
 import logging
 import time
 from pathlib import Path
@@ -129,4 +128,6 @@ def run_passive_benchmark(record, sdf_grids, cfg: dict, out_path) -> None:
     so, _ = options_from_config(cfg, sdf_grids)
     res = run_benchmark(_geometry(record), so, steps=int(cfg["benchmark_steps"]))
     write_json(out_path, res)
-    log.info("benchmark: %s", json.dumps({k: v for k, v in res.items() if isinstance(v, (int, float))}))
+    for t in res.get("targets", []):
+        log.info("benchmark %-45s today %9.4f s  new %9.4f s  ratio %5.2f  target %g s", t["figure"],
+                 t["today_s"], t["new_s"], t["ratio_today_over_new"], t["target_s"])
