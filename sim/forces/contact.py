@@ -1,6 +1,6 @@
 """Facet joints: FE inferior facets in frictionless unilateral contact with the rigid articular process.
 
-**FE facet geometry (variant ``v2_extruded``, spec §4.3.2, the default).** For each of the 10
+**FE facet geometry (variant ``v2_extruded``, LSSBase.java l. 1723-1877, the default).** For each of the 10
 inferior-facet OBJ surfaces of the upper vertebra:
 
 1. translate the surface by 0.5 mm along the normalised sum of the file ``vn`` normals;
@@ -10,7 +10,7 @@ inferior-facet OBJ surfaces of the upper vertebra:
    upper vertebra.
 
 Variant ``v1_legacy`` uses the V1.x wedge6 meshes from ``.node/.elem`` with their ``_RB.txt``
-attached back layer (spec §4.3.1); the free nodes are the contact nodes.
+attached back layer (LSSBase.java at tag V1.1, l. 1720-1790); the free nodes are the contact nodes.
 
 **Contact.** Penalty on the signed distance d of each free facet node to the closed articular-process
 (PD) mesh of the lower vertebra (d > 0 outside): E = ½ k_i min(d, 0)², k_i = k_A · A_i with A_i the
@@ -35,13 +35,16 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import scipy.sparse as sp
+import trimesh.proximity
 
 from sim.bodies.multibody import skew
+from sim.forces.elements import Context, ElementResult
 
 log = logging.getLogger(__name__)
 
-GAP_M = 0.5e-3          # initial translation [m], spec §4.3.2 [B:1764]
-THICKNESS_M = 1.5e-3    # extrusion thickness [m], spec §4.3.2 [B:1779-1805]
+GAP_M = 0.5e-3          # initial translation [m], LSSBase.java l. 1764
+THICKNESS_M = 1.5e-3    # extrusion thickness [m], LSSBase.java l. 1779-1805
 SMOOTHING_M = 20e-6     # penalty onset smoothing δ [m] (quadratic force up to 20 µm penetration)
 
 
@@ -82,7 +85,7 @@ def _wedge_volumes(X, conn):
 
 
 def extruded_facet(surface, level: str, side: str) -> FacetMesh:
-    """v2.0 extruded facet from an inferior-facet TriMesh with file normals (spec §4.3.2)."""
+    """v2.0 extruded facet from an inferior-facet TriMesh with file normals (LSSBase.java l. 1723-1877)."""
     V = np.asarray(surface.vertices, float)
     F = np.asarray(surface.faces, np.int64)
     if surface.face_normals_file is None:
@@ -105,7 +108,7 @@ def extruded_facet(surface, level: str, side: str) -> FacetMesh:
 
 
 def legacy_facet(joint) -> FacetMesh:
-    """V1.x wedge6 facet (FEPart + indices of the attached back layer), spec §4.3.1."""
+    """V1.x wedge6 facet (FEPart + indices of the attached back layer), LSSBase.java at tag V1.1, l. 1720-1790."""
     part = joint.legacy_fe
     if part is None:
         raise ValueError(f"facet {joint.level}{joint.side}: no legacy FE mesh in the data")
@@ -241,8 +244,6 @@ def build_sdf(mesh, lo: np.ndarray, hi: np.ndarray, spacing: float, offset: np.n
 def _signed_distance(mesh, P):
     """Exact signed distance to a closed TriMesh: trimesh closest point; sign from the closest face's
     outward normal, falling back to the generalised winding number where that is ambiguous."""
-    import trimesh.proximity
-
     tm = mesh.to_trimesh()
     c, dist, tri = trimesh.proximity.closest_point(tm, P)
     fn = tm.face_normals[tri]
@@ -320,3 +321,41 @@ def evaluate_contact(grid: SDFGrid, k_node: np.ndarray, X: np.ndarray, R: np.nda
         W[:3] = -fa.sum(0)
         W[3:] = -np.cross(r, fa).sum(0)
     return ContactEval(float(np.sum(W_)), d, f, Kxx, Kxb, Kbx, Kbb, W)
+
+
+# ---------------------------------------------------------------------------- force element
+@dataclass(frozen=True, eq=False)
+class ContactElement:
+    """Penalty contact of the points ``nodes`` of a block with the SDF of table body ``body``
+    (its wrench acts on that body about its frame origin: the body must be dynamic or fixed)."""
+
+    nodes: np.ndarray
+    body: int
+    grid: SDFGrid
+    k_node: np.ndarray
+    name: str = "contact"
+
+    def evaluate(self, ctx: Context, X: np.ndarray, tangent: bool = True) -> ElementResult:
+        kin = ctx.kin
+        ce = evaluate_contact(self.grid, self.k_node, X[self.nodes], kin.R_WB[self.body], kin.p_WB[self.body])
+        npts = len(X)
+        f = np.zeros((npts, 3))
+        f[self.nodes] = ce.f
+        out = ElementResult(energy=ce.energy, f=f, detail=ce)
+        has_dofs = ctx.mb.carrier[self.body] == self.body
+        if has_dofs:
+            out.bodies = (int(self.body),)
+            out.W = ce.W.copy()
+        if tangent:
+            act = np.flatnonzero(np.isfinite(ce.d) & (ce.d < 0))
+            dd = (3 * self.nodes[act][:, None] + np.arange(3)).ravel()
+            rr = np.repeat(dd.reshape(-1, 3), 3, axis=1).ravel()
+            cc = np.tile(dd.reshape(-1, 3), (1, 3)).ravel()
+            out.K = sp.csr_matrix((ce.Kxx[act].ravel(), (rr, cc)), shape=(3 * npts, 3 * npts))
+            if has_dofs:
+                out.Kxb = np.zeros((3 * npts, 6))
+                out.Kbx = np.zeros((6, 3 * npts))
+                out.Kxb[dd] = ce.Kxb[act].reshape(-1, 6)
+                out.Kbx[:, dd] = ce.Kbx[act].transpose(1, 0, 2).reshape(6, -1)
+                out.Kbb = ce.Kbb.copy()
+        return out

@@ -1,17 +1,18 @@
-"""Measured quantities of a solved spine state (spec §5.3, §5.4) and VTU export.
+"""Measured quantities of a solved spine state (LSSBase.java l. 1300-1372; IDP and facet force as in
+LSSBase.java at tag V1.1) and VTU export.
 
 * **Intervertebral rotation** of segment Lk/L(k+1): the Lk load frame (origin at the Lk
-  vertebral-body COM, axes of spec §5.2) is attached to both Lk and L(k+1) with the same initial pose.
+  vertebral-body COM, axes of LSSBase.java l. 1000-1068, 1285-1373) is attached to both Lk and L(k+1) with the same initial pose.
   R_rel = (R_lower R0)ᵀ (R_upper R0); the rotation *from the reference state* is
   Δ = R_rel,refᵀ R_rel, decomposed as **Cardan y–x′–z″**: Δ = R_y(flexion) R_x(lateral bending)
-  R_z(axial rotation). Signs follow the moment axes of spec §5.2: flexion +, extension −;
+  R_z(axial rotation). Signs follow the moment axes of LSSBase.java l. 1000-1068, 1285-1373: flexion +, extension −;
   right lateral bending +, left −; left axial rotation +, right −. ``L1-S1`` (total) uses the L1
   frame on L1 and on S1.
-* **IDP** = mean over all NP nodes of the nodal pressure −σ_m (spec §5.4). As in ArtiSynth, where
+* **IDP** = mean over all NP nodes of the nodal pressure −σ_m (LSSBase.java at tag V1.1, IDP and facet-force probes). As in ArtiSynth, where
   the NP is its own FEM, each NP node averages −p_e over its adjacent **NP elements only** (with mean
   dilatation σ_m = p_e is constant per element). ``sim.fe.nodal_pressure`` averages over all disc
   elements (NP and AN) and gives a lower value at the NP/AN interface; both are reported.
-* **Facet force** = Σ |f_contact| over the contact nodes (spec §5.4: sum of magnitudes), plus the
+* **Facet force** = Σ |f_contact| over the contact nodes (LSSBase.java at tag V1.1, IDP and facet-force probes: sum of magnitudes), plus the
   magnitude of the resultant.
 * **Ligament forces**: sum of the spring/strand tensions per ligament [N].
 * **Disc height**: distance between the centroids of the bonded top and bottom node sets [m].
@@ -24,7 +25,6 @@ from pathlib import Path
 import numpy as np
 
 from sim import fe
-from sim.bodies.multibody import VERTEBRAE
 from sim.model.spine import LEVEL_BODIES, SpineModel
 
 
@@ -51,9 +51,9 @@ def relative_rotations(model: SpineModel, kin, kin_ref) -> dict:
     """Level -> (flexion, lateral_bending, axial_rotation) [deg] relative to the reference state."""
     out = {}
     for lv, (up, lo, R0) in segment_frames(model).items():
-        iu, il = VERTEBRAE.index(up), VERTEBRAE.index(lo)
-        Rrel = (kin.R[il] @ R0).T @ (kin.R[iu] @ R0)
-        Rref = (kin_ref.R[il] @ R0).T @ (kin_ref.R[iu] @ R0)
+        iu, il = model.mb.body_index(up), model.mb.body_index(lo)
+        Rrel = (kin.R_WB[il] @ R0).T @ (kin.R_WB[iu] @ R0)
+        Rref = (kin_ref.R_WB[il] @ R0).T @ (kin_ref.R_WB[iu] @ R0)
         out[lv] = tuple(np.degrees(cardan_yxz(Rref.T @ Rrel)))
     return out
 
@@ -98,8 +98,7 @@ def summarise(model: SpineModel, asm, kin_ref) -> dict:
     rot = relative_rotations(model, asm.kin, kin_ref)
     res = {"rotation_deg": rot, "idp_Pa": {}, "idp_all_elements_Pa": {}, "facet_force_N": {},
            "facet_resultant_N": {}, "ligament_force_N": {}, "penetration_max_m": {}, "disc_height_m": {},
-           "vertebra_origin_m": {name: asm.kin.o[b].tolist() for b, name in enumerate(VERTEBRAE)
-                                 if model.mb.dof_of_body[b] >= 0}}
+           "vertebra_origin_m": {name: asm.kin.p_WB[model.mb.body_index(name)].tolist() for name in model.mb.dynamic}}
     for blk, ev in zip(model.blocks, asm.blocks):
         if blk.kind == "disc":
             res["disc_height_m"][blk.level] = disc_height(blk, ev.X)
