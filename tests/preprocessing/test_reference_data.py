@@ -35,9 +35,10 @@ def _mini_manifest(tmp_path: Path, files: dict[str, bytes], corrupt: str | None 
 
 
 def test_manifest_pins_both_upstream_revisions(data_dir):
-    entries = rd.read_manifest(data_dir / "reference_manifest.csv")
+    all_entries = rd.read_manifest(data_dir / "reference_manifest.csv")
+    assert len({e.path for e in all_entries}) == len(all_entries), "one row per file"
+    entries = [e for e in all_entries if e.dataset != "spinebench"]
     assert len(entries) == 338
-    assert len({e.path for e in entries}) == len(entries), "one row per file"
     assert not any("Thorax.obj" in e.path for e in entries), "the pipeline must never depend on Thorax.obj"
     assert {e.commit for e in entries} == {"bb81cb1f75c2d756a0d1a853954837435d2ebc14",
                                             "be99072efb46cb0e3cbc19ef444efc699343a238"}
@@ -45,6 +46,24 @@ def test_manifest_pins_both_upstream_revisions(data_dir):
     assert licences <= {e.path for e in entries}, "licence files travel with the data"
     e = next(x for x in entries if x.path.endswith("ChristophyMuscle.txt"))
     assert e.url.startswith("https://raw.githubusercontent.com/amir-abdi/artisynth-rl/be99072")
+
+
+def test_manifest_spinebench_rows_pin_each_file_and_carry_the_licence(data_dir):
+    """SpineBench (farghea/SpineBench, CC BY-NC 4.0): the licence, README, format and the tests of the five
+    in vitro categories, each pinned to the upstream commit of that file version."""
+    entries = [e for e in rd.read_manifest(data_dir / "reference_manifest.csv") if e.dataset == "spinebench"]
+    cats = {"fe_rom_lumbar_fsu": 36, "fe_rom_lumbar_multi": 27, "fe_idp_invitro": 32, "fe_facet": 35,
+            "fe_compression_stiffness": 11}
+    for c, n in cats.items():
+        assert sum(e.path.startswith(f"spinebench/bench/tests/{c}/") for e in entries) == n, c
+    assert {"spinebench/LICENSE", "spinebench/README.upstream.md", "spinebench/bench/SCHEMA.md"} <= {e.path for e in entries}
+    assert len(entries) == sum(cats.values()) + 3
+    assert {e.licence for e in entries} == {"CC-BY-NC-4.0"} and {e.licence_file for e in entries} == {"spinebench/LICENSE"}
+    assert {e.upstream_repo for e in entries} == {"farghea/SpineBench"}
+    assert len({e.commit for e in entries}) > 1, "per-file commits"
+    readme = next(e for e in entries if e.path == "spinebench/README.upstream.md")
+    assert readme.upstream_path == "README.md"
+    assert readme.url == f"https://raw.githubusercontent.com/farghea/SpineBench/{readme.commit}/README.md"
 
 
 def test_obtain_copies_and_verifies(tmp_path):
