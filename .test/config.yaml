@@ -76,6 +76,16 @@ abdominal:
   profiles:
     n_points: 11                      # test: objective profile points
 
+spinebench:
+  # SpineBench in vitro scorecard (SpineBench, farghea/SpineBench, CC BY-NC 4.0; docs/spinebench.md).
+  categories: [fe_idp_invitro]          # test: one category
+  tests: [fe_idp_invitro.brinckmann1991.L4L5_idp_vs_compression_secondary]   # test: one test (L4/5 compression ramp)
+  max_increment_Nm: 2.5
+  max_increment_N: 500.0                # test: coarse preload increments
+  max_range_levels: 1                   # test: isolated segments only
+  workers: 1
+  mem_mb: 2000
+
 report:
   title: "lss-hybrid validation report (small test configuration)"
   output: reports/validation_report.pdf

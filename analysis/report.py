@@ -40,6 +40,7 @@ class StudyStage:
 STUDY_STAGES: tuple[tuple[str | None, str, str], ...] = (
     ("inventory", "Input data and inventory", "Remus 2021; Christophy 2012"),
     ("passive_validation", "Passive hybrid FE-MB spine", "2.1"),
+    ("spinebench", "SpineBench in vitro scorecard (passive model)", "2.1; SpineBench"),
     ("registration", "Muscle registration, TA, auxiliary bodies", "2.2-2.3"),
     ("abdominal", "Abdominal kinematics from motion capture", "2.4"),
     (None, "Intra-abdominal pressure model", "2.5"),

@@ -71,6 +71,17 @@ abdominal:
     max_evaluations_per_variable: 2000
     complete_poll: false
 
+spinebench:
+  # SpineBench in vitro scorecard of the passive model (SpineBench, farghea/SpineBench, CC BY-NC 4.0;
+  # docs/spinebench.md; schema workflow/schemas/spinebench.schema.yaml). Model/solver: passive section.
+  categories: [fe_rom_lumbar_fsu, fe_rom_lumbar_multi, fe_idp_invitro, fe_facet, fe_compression_stiffness]
+  tests: []                             # empty: every test of the categories
+  max_increment_Nm: 2.5                 # largest recorded moment increment of a ramp
+  max_increment_N: 300.0                # largest recorded preload increment
+  max_range_levels: 5                   # multi-segment models up to L1-S1
+  workers: 2
+  mem_mb: 6000
+
 report:
   title: "lss-hybrid validation report"
   output: reports/validation_report.pdf

@@ -39,6 +39,7 @@ REFERENCE_RECORD = "resources/reference_data.json"
 REPORT_STAGES = {
     "inventory": ("inventory", "skeleton_views"),
     "passive_validation": ("passive_validation",),
+    "spinebench": ("spinebench",),
     "registration": ("registration",),
     "abdominal": ("abdominal",),
 }

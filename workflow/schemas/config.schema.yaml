@@ -18,6 +18,7 @@ properties:
   registration: {type: object, default: {}}
   muscle_model: {type: object, default: {}}
   abdominal: {type: object, default: {}}
+  spinebench: {type: object, default: {}}
   report:
     type: object
     additionalProperties: false

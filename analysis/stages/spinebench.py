@@ -1,0 +1,131 @@
+"""Stage function of the SpineBench rule (``workflow/rules/spinebench.smk``): read the SpineBench tests
+(farghea/SpineBench, CC BY-NC 4.0) of the configured categories, map them to simulations of the
+passive model, run the simulations and write the scorecard, the summary, the simulation records,
+the figure and a summary page for the report.
+
+``passive_cfg`` is the schema-validated ``passive:`` section (model and solver options, unchanged:
+nothing is tuned to the scorecard); ``cfg`` the validated ``spinebench:`` section.
+"""
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+import time
+from pathlib import Path
+
+import pandas as pd
+from tqdm import tqdm
+
+from analysis.figures.spinebench import plot_scorecard
+from analysis.spinebench import not_applicable_reasons, scorecard, summary_by_category
+from preprocessing.acquisition import reference_data
+from preprocessing.core.errors import LSSInputError
+from preprocessing.core.fileio import atomic_path, write_json, write_text
+from preprocessing.passive.passive_model import load_passive_spine
+from preprocessing.spinebench.reader import read_tests
+from sim.model.spine import SpineOptions
+from sim.solver.newton import SolverOptions
+from sim.studies.spinebench import evaluate, plan, run_simulations
+
+log = logging.getLogger(__name__)
+
+SIMULATION_COLUMNS = ("simulation", "levels", "preload", "preload_N", "direction", "station", "level", "flexion_deg",
+                      "lateral_bending_deg", "axial_rotation_deg", "idp_MPa", "facet_left_N", "facet_right_N",
+                      "facet_sum_N", "disc_height_mm", "converged", "iterations", "seconds")
+CITATION = ("SpineBench: F. Ghezelbash, github.com/farghea/SpineBench, CC BY-NC 4.0 (research and education use "
+            "with attribution; no commercial use). Each test cites its original study (column source).")
+
+
+def select_tests(tests, cfg: dict):
+    """The tests of ``spinebench.tests`` (ids; empty: all of the categories)."""
+    wanted = list(cfg["tests"])
+    if not wanted:
+        return tests
+    known = {t.id for t in tests}
+    unknown = [w for w in wanted if w not in known]
+    if unknown:
+        raise LSSInputError("config/config.yaml", f"key 'spinebench.tests': unknown test id(s) {unknown}",
+                            expected="ids of the tests in the configured categories")
+    return [t for t in tests if t.id in set(wanted)]
+
+
+def simulation_table(sims, results: dict) -> pd.DataFrame:
+    rows = []
+    for s in sims:
+        for r in results.get(s.key, []):
+            for lv in list(s.levels) + ["total"]:
+                rot = [math.degrees(a) for a in r["rotation_rad"][lv]]
+                fl, fr = r["facet_N"].get(lv, (math.nan, math.nan))
+                rows.append({"simulation": s.name, "levels": " ".join(s.levels), "preload": s.preload,
+                             "preload_N": s.preload_N, "direction": s.direction or "", "station": r["station"],
+                             "level": lv, "flexion_deg": rot[0], "lateral_bending_deg": rot[1],
+                             "axial_rotation_deg": rot[2], "idp_MPa": r["idp_Pa"].get(lv, math.nan) / 1e6,
+                             "facet_left_N": fl, "facet_right_N": fr, "facet_sum_N": fl + fr,
+                             "disc_height_mm": r["disc_height_m"].get(lv, math.nan) * 1e3,
+                             "converged": r["converged"], "iterations": r["iterations"], "seconds": r["seconds"]})
+    return pd.DataFrame(rows, columns=list(SIMULATION_COLUMNS))
+
+
+def summary_page(summary: pd.DataFrame, na_tests: pd.DataFrame, card: pd.DataFrame, record: dict) -> str:
+    lines = ["# SpineBench scorecard of the passive model", "", CITATION, "",
+             f"{record['tests']} tests, {record['rows']} data rows; {record['simulations']} simulations "
+             f"({record['simulation_seconds']:.0f} s, {record['workers']} workers). Model and material parameters "
+             "as configured (passive section); nothing is tuned to the scorecard.", "",
+             "Facet force = sum of |contact force| over the contact nodes of ONE joint (left or right, per the "
+             "row's side; rows without a side: mean of the two joints).", "",
+             "## Passed / applicable per category", "",
+             "  category                   tests pass/appl   rows pass/appl   median |norm. diff.|"]
+    for r in summary.itertuples():
+        lines.append(f"  {r.category:<26} {r.tests:>5} {r.tests_passed:>4}/{r.tests_applicable:<4}   "
+                     f"{r.rows_passed:>5}/{r.rows_applicable:<6}  {r.median_abs_normalised_difference:>8.3g}")
+    lines += ["", "## Tests judged not applicable (reason, rows)", ""]
+    for t, g in na_tests.groupby("test_id", sort=True):
+        lines.append(f"  {t}: " + "; ".join(f"{r.reason} ({r.rows})" for r in g.itertuples()))
+    app = card[card["applicable"]]
+    failed_sims = sorted({r for r in app["reason"] if r})
+    if failed_sims:
+        lines += ["", "## Applicable rows without a model value", ""] + [f"  {r}" for r in failed_sims]
+    return "\n".join(lines) + "\n"
+
+
+def run_spinebench(record: str | Path, sdf_grids: str | Path, passive_cfg: dict, cfg: dict, out: dict) -> dict:
+    """Read, map, simulate, score; ``out``: scorecard, summary, simulations, not_applicable, figure,
+    page (markdown), record (JSON) paths."""
+    t0 = time.perf_counter()
+    root = Path(record).parent / "spinebench"
+    tests = select_tests(read_tests(root, tuple(cfg["categories"])), cfg)
+    p = plan(tests, int(cfg["max_range_levels"]), float(cfg["max_increment_Nm"]), float(cfg["max_increment_N"]))
+    log.info("%d tests, %d rows, %d mapped, %d simulations", len(tests), len(p.measurements),
+             sum(m.applicable for m in p.measurements), len(p.simulations))
+    options = dataclasses.replace(SpineOptions.from_mapping(passive_cfg), sdf_cache_dir=str(sdf_grids))
+    opts = SolverOptions.from_mapping(passive_cfg)
+    data = load_passive_spine(reference_data.vhp_geometry(Path(record).parent))
+    bar = tqdm(total=len(p.simulations), desc="SpineBench simulations")
+    t1 = time.perf_counter()
+    results = run_simulations(data, options, opts, p.simulations, workers=int(cfg["workers"]),
+                              progress=lambda s: bar.update(1))
+    bar.close()
+    sim_seconds = time.perf_counter() - t1
+    values = {(m.test_id, m.row): evaluate(m, results) for m in p.measurements if m.applicable}
+    card = scorecard(p.measurements, tests, values)
+    summary = summary_by_category(card, cfg["categories"])
+    na_tests = not_applicable_reasons(card)
+    sims = simulation_table(p.simulations, results)
+    for key, df in (("scorecard", card), ("summary", summary), ("simulations", sims), ("not_applicable", na_tests)):
+        with atomic_path(out[key]) as tmp:
+            df.to_csv(tmp, index=False, float_format="%.6g")
+    plot_scorecard(card, out["figure"])
+    rec = {"tests": len(tests), "rows": len(card), "rows_applicable": int(card["applicable"].sum()),
+           "simulations": len(p.simulations), "simulation_seconds": round(sim_seconds, 1),
+           "seconds": round(time.perf_counter() - t0, 1), "workers": int(cfg["workers"]),
+           "stations": int(sum(len(s.stations) for s in p.simulations)),
+           "not_converged_simulations": sorted(s.name for s in p.simulations
+                                               if not all(r["converged"] for r in results.get(s.key, [])) or
+                                               len(results.get(s.key, [])) < len(s.stations)),
+           "by_category": summary.to_dict(orient="records"), "citation": CITATION}
+    write_text(out["page"], summary_page(summary, na_tests, card, rec))
+    write_json(out["record"], rec)
+    log.info("scorecard: %s", "; ".join(f"{r.category} {r.rows_passed}/{r.rows_applicable} rows, "
+                                       f"{r.tests_passed}/{r.tests_applicable} tests" for r in summary.itertuples()))
+    return rec

@@ -1,0 +1,35 @@
+# SpineBench in vitro scorecard of the passive model: the SpineBench tests (farghea/SpineBench,
+# CC BY-NC 4.0; obtained by rule reference_data) mapped to simulations of isolated segments and
+# segment ranges, scored by each test's pass rule. Code: preprocessing/spinebench, sim/studies/spinebench.py,
+# analysis/spinebench.py; stage function analysis/stages/spinebench.py; docs/spinebench.md.
+
+SPINEBENCH_DIR = "results/spinebench"
+SPINEBENCH_CFG = config["spinebench"]    # validated, defaults filled (workflow/schemas/spinebench.schema.yaml)
+
+
+rule spinebench:
+    input:
+        record=REFERENCE_RECORD,
+        grids=PASSIVE_SDF,
+    output:
+        scorecard=f"{SPINEBENCH_DIR}/scorecard.csv",
+        summary=f"{SPINEBENCH_DIR}/summary_by_category.csv",
+        simulations=f"{SPINEBENCH_DIR}/simulations.csv",
+        not_applicable=f"{SPINEBENCH_DIR}/not_applicable.csv",
+        figure=f"{SPINEBENCH_DIR}/spinebench.png",
+        page=f"{SPINEBENCH_DIR}/scorecard_summary.md",
+        record=f"{SPINEBENCH_DIR}/spinebench.json",
+    params:
+        passive=PASSIVE_CFG,
+        cfg=SPINEBENCH_CFG,
+    threads: int(SPINEBENCH_CFG["workers"])
+    resources:
+        mem_mb=int(SPINEBENCH_CFG["mem_mb"]),
+    log:
+        "logs/spinebench/spinebench.log",
+    benchmark:
+        "benchmarks/spinebench.tsv"
+    conda:
+        "../envs/lss-hybrid.yaml"
+    script:
+        "../scripts/spinebench.py"
