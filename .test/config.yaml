@@ -83,6 +83,7 @@ spinebench:
   max_increment_Nm: 2.5
   max_increment_N: 500.0                # test: coarse preload increments
   max_range_levels: 1                   # test: isolated segments only
+  diagnosis_follower_N: []              # test: no full-model follower run
   workers: 1
   mem_mb: 2000
 

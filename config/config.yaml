@@ -79,6 +79,7 @@ spinebench:
   max_increment_Nm: 2.5                 # largest recorded moment increment of a ramp
   max_increment_N: 300.0                # largest recorded preload increment
   max_range_levels: 5                   # multi-segment models up to L1-S1
+  diagnosis_follower_N: [500.0, 1200.0] # follower load alone on L1-S1: posture, facet force per joint
   workers: 2
   mem_mb: 6000
 

@@ -24,9 +24,9 @@ from preprocessing.core.errors import LSSInputError
 from preprocessing.core.fileio import atomic_path, write_json, write_text
 from preprocessing.passive.passive_model import load_passive_spine
 from preprocessing.spinebench.reader import read_tests
-from sim.model.spine import SpineOptions
+from sim.model.spine import LEVELS, SpineOptions
 from sim.solver.newton import SolverOptions
-from sim.studies.spinebench import evaluate, plan, run_simulations
+from sim.studies.spinebench import add_simulation, evaluate, plan, run_simulations
 
 log = logging.getLogger(__name__)
 
@@ -67,7 +67,16 @@ def simulation_table(sims, results: dict) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=list(SIMULATION_COLUMNS))
 
 
-def summary_page(summary: pd.DataFrame, na_tests: pd.DataFrame, card: pd.DataFrame, record: dict) -> str:
+def follower_diagnosis(sims: pd.DataFrame, forces) -> pd.DataFrame:
+    """The follower load alone on L1–S1 (the model's follower path): rotation per level and L1–S1 total,
+    facet force of the left and right joint and their sum, IDP and disc height, at each force."""
+    d = sims[(sims["simulation"] == "L1-S1_follower_ramp") & (sims["station"].isin(list(forces)))]
+    return d.drop(columns=["simulation", "levels", "preload", "preload_N", "direction"]).rename(
+        columns={"station": "follower_N"}).reset_index(drop=True)
+
+
+def summary_page(summary: pd.DataFrame, na_tests: pd.DataFrame, card: pd.DataFrame, record: dict,
+                 diag: pd.DataFrame) -> str:
     lines = ["# SpineBench scorecard of the passive model", "", CITATION, "",
              f"{record['tests']} tests, {record['rows']} data rows; {record['simulations']} simulations "
              f"({record['simulation_seconds']:.0f} s, {record['workers']} workers). Model and material parameters "
@@ -82,6 +91,13 @@ def summary_page(summary: pd.DataFrame, na_tests: pd.DataFrame, card: pd.DataFra
     lines += ["", "## Tests judged not applicable (reason, rows)", ""]
     for t, g in na_tests.groupby("test_id", sort=True):
         lines.append(f"  {t}: " + "; ".join(f"{r.reason} ({r.rows})" for r in g.itertuples()))
+    if len(diag):
+        lines += ["", "## Follower load alone, L1-S1, the model's follower path (measurement, no tuning)", "",
+                  "  follower_N level  flexion_deg  lat_bend_deg  axial_rot_deg  facet_L_N  facet_R_N  facet_sum_N"]
+        for r in diag.itertuples():
+            lines.append(f"  {r.follower_N:>9g} {r.level:<6} {r.flexion_deg:>11.3f} {r.lateral_bending_deg:>13.3f} "
+                         f"{r.axial_rotation_deg:>14.3f} {r.facet_left_N:>10.1f} {r.facet_right_N:>10.1f} "
+                         f"{r.facet_sum_N:>12.1f}")
     app = card[card["applicable"]]
     failed_sims = sorted({r for r in app["reason"] if r})
     if failed_sims:
@@ -90,14 +106,18 @@ def summary_page(summary: pd.DataFrame, na_tests: pd.DataFrame, card: pd.DataFra
 
 
 def run_spinebench(record: str | Path, sdf_grids: str | Path, passive_cfg: dict, cfg: dict, out: dict) -> dict:
-    """Read, map, simulate, score; ``out``: scorecard, summary, simulations, not_applicable, figure,
-    page (markdown), record (JSON) paths."""
+    """Read, map, simulate, score; ``out``: scorecard, summary, simulations, not_applicable,
+    follower_diagnosis, figure, page (markdown), record (JSON) paths."""
     t0 = time.perf_counter()
     root = Path(record).parent / "spinebench"
     tests = select_tests(read_tests(root, tuple(cfg["categories"])), cfg)
     p = plan(tests, int(cfg["max_range_levels"]), float(cfg["max_increment_Nm"]), float(cfg["max_increment_N"]))
     log.info("%d tests, %d rows, %d mapped, %d simulations", len(tests), len(p.measurements),
              sum(m.applicable for m in p.measurements), len(p.simulations))
+    diag_N = [float(f) for f in cfg["diagnosis_follower_N"]]
+    if diag_N:                       # the follower load alone on L1-S1 (posture, facet force per joint)
+        p = dataclasses.replace(p, simulations=add_simulation(p.simulations, LEVELS, "follower", diag_N,
+                                                              float(cfg["max_increment_N"])))
     options = dataclasses.replace(SpineOptions.from_mapping(passive_cfg), sdf_cache_dir=str(sdf_grids))
     opts = SolverOptions.from_mapping(passive_cfg)
     data = load_passive_spine(reference_data.vhp_geometry(Path(record).parent))
@@ -112,7 +132,9 @@ def run_spinebench(record: str | Path, sdf_grids: str | Path, passive_cfg: dict,
     summary = summary_by_category(card, cfg["categories"])
     na_tests = not_applicable_reasons(card)
     sims = simulation_table(p.simulations, results)
-    for key, df in (("scorecard", card), ("summary", summary), ("simulations", sims), ("not_applicable", na_tests)):
+    diag = follower_diagnosis(sims, diag_N)
+    for key, df in (("scorecard", card), ("summary", summary), ("simulations", sims), ("not_applicable", na_tests),
+                    ("follower_diagnosis", diag)):
         with atomic_path(out[key]) as tmp:
             df.to_csv(tmp, index=False, float_format="%.6g")
     plot_scorecard(card, out["figure"])
@@ -124,7 +146,7 @@ def run_spinebench(record: str | Path, sdf_grids: str | Path, passive_cfg: dict,
                                                if not all(r["converged"] for r in results.get(s.key, [])) or
                                                len(results.get(s.key, [])) < len(s.stations)),
            "by_category": summary.to_dict(orient="records"), "citation": CITATION}
-    write_text(out["page"], summary_page(summary, na_tests, card, rec))
+    write_text(out["page"], summary_page(summary, na_tests, card, rec, diag))
     write_json(out["record"], rec)
     log.info("scorecard: %s", "; ".join(f"{r.category} {r.rows_passed}/{r.rows_applicable} rows, "
                                        f"{r.tests_passed}/{r.tests_applicable} tests" for r in summary.itertuples()))

@@ -442,6 +442,21 @@ def plan(tests, max_range_levels: int = 5, max_increment_Nm: float = 2.5, max_in
     return Plan(out, sims)
 
 
+def add_simulation(sims, levels: tuple, preload: str, values, step: float, direction: str | None = None,
+                   preload_N: float = 0.0) -> list:
+    """The simulations with extra stations ``values`` on the simulation of that key (created if absent)."""
+    key = (tuple(levels), preload, preload_N if direction else 0.0, direction)
+    out, found = [], False
+    for s in sims:
+        if s.key == key:
+            s = dataclasses.replace(s, stations=_stations(set(s.stations) | set(map(float, values)), step))
+            found = True
+        out.append(s)
+    if not found:
+        out.append(Simulation(tuple(levels), preload, key[2], direction, _stations(set(map(float, values)), step)))
+    return out
+
+
 class _Skip(Exception):
     pass
 

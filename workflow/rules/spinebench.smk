@@ -16,6 +16,7 @@ rule spinebench:
         summary=f"{SPINEBENCH_DIR}/summary_by_category.csv",
         simulations=f"{SPINEBENCH_DIR}/simulations.csv",
         not_applicable=f"{SPINEBENCH_DIR}/not_applicable.csv",
+        follower_diagnosis=f"{SPINEBENCH_DIR}/follower_diagnosis.csv",
         figure=f"{SPINEBENCH_DIR}/spinebench.png",
         page=f"{SPINEBENCH_DIR}/scorecard_summary.md",
         record=f"{SPINEBENCH_DIR}/spinebench.json",

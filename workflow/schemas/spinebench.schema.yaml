@@ -42,6 +42,13 @@ properties:
     description: >
       largest multi-segment model simulated (levels); tests of longer specimens are not applicable
       (1 = isolated segments only)
+  diagnosis_follower_N:
+    type: array
+    items: {type: number, exclusiveMinimum: 0, maximum: 3000}
+    default: [500.0, 1200.0]
+    description: >
+      follower loads [N] applied alone to L1-S1 (the model's follower path) for the posture change and
+      the facet forces per joint (follower_diagnosis.csv; a measurement, not a test); empty = none
   workers:
     type: integer
     minimum: 1
