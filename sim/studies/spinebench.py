@@ -546,9 +546,9 @@ def run_simulation(data, options: SpineOptions, opts: SolverOptions, sim: Simula
         t0 = time.perf_counter()
         if sim.preload == "axial" and P > 0:
             # the point force is ramped with λ like the moment: hold it at λ = 1, one load case per moment
+            # (halving the moment increment up to 3 times if a jump does not converge)
             load = LoadCase(f"{sim.name}@{b:g}", moment_Nm=tuple(b * Mvec), moment_body=top, point_forces=axial(P))
-            st, r = solve_static(model, ws, st.replace(load_factor=1.0), load, opts, lam_start=1.0, lam_end=1.0,
-                                 raise_on_failure=False)
+            st, r = _moment_jump(model, ws, st, sim.name, top, Mvec, axial(P), a, b, opts, 3)
         else:
             load = LoadCase(sim.name, moment_Nm=tuple(Mmax * Mvec), moment_body=top, follower_N=P,
                             follower_ramped=False)
@@ -559,6 +559,24 @@ def run_simulation(data, options: SpineOptions, opts: SolverOptions, sim: Simula
             log.warning("%s: stopped at %g N m: %s", sim.name, a, r.message)
             break
     return rows
+
+
+def _moment_jump(model, ws, st, name, top, Mvec, forces, a: float, b: float, opts: SolverOptions, depth: int):
+    """Moment a → b [N m] with the point forces held (λ = 1): one Newton solve per load case; a solve
+    that fails is retried as two half increments (``depth`` times)."""
+    jump = dataclasses.replace(opts, min_step=1.0)               # no λ cut-back: λ is fixed at 1
+    load = LoadCase(f"{name}@{b:g}", moment_Nm=tuple(b * Mvec), moment_body=top, point_forces=forces)
+    new, r = solve_static(model, ws, st.replace(load_factor=1.0), load, jump, lam_start=1.0, lam_end=1.0,
+                          raise_on_failure=False)
+    if r.converged or depth <= 0:
+        return (new if r.converged else st), r
+    mid = 0.5 * (a + b)
+    s1, r1 = _moment_jump(model, ws, st, name, top, Mvec, forces, a, mid, opts, depth - 1)
+    if not r1.converged:
+        return s1, r1
+    s2, r2 = _moment_jump(model, ws, s1, name, top, Mvec, forces, mid, b, opts, depth - 1)
+    r2.iterations += r.iterations + r1.iterations
+    return s2, r2
 
 
 @dataclass(frozen=True, eq=False)
