@@ -326,22 +326,26 @@ def plan(tests, max_range_levels: int = 5, max_increment_Nm: float = 2.5, max_in
         qkind, qreason = _quantity(test)
         spec = specimen_range(test) if test.category != "fe_rom_lumbar_fsu" else None
         for row in test.data:
-            lv = _levels_of_row(test, row)
             label = row.level or ", ".join(test.levels)
-            if isinstance(lv, str):
+            lv = _levels_of_row(test, row)
+            # precedence of the reasons: a level outside the model, the specimen, the quantity, the level label
+            if isinstance(lv, str) and re.search(r"\bT\d", lv):
                 out.append(_na(test, row, label, lv))
                 continue
-            pooled, total, label = lv
             if cond:
                 out.append(_na(test, row, label, cond))
                 continue
             if qkind is None:
                 out.append(_na(test, row, label, qreason))
                 continue
+            if isinstance(lv, str):
+                out.append(_na(test, row, label, lv, qkind))
+                continue
+            pooled, total, label = lv
             if not row.stats:
                 out.append(_na(test, row, label, "no reference value in the file (all statistics null)", qkind))
                 continue
-            dkind, dirs = parse_direction(row.x)
+            dkind, dirs = parse_direction(row.x) if qkind != "posture_change" else ("none", ())
             if dkind is None:
                 out.append(_na(test, row, label, f"direction {row.x!r} not understood", qkind))
                 continue
