@@ -85,7 +85,6 @@ spinebench:
   max_range_levels: 1                   # test: isolated segments only
   diagnosis_follower_N: []              # test: no full-model follower run
   workers: 1
-  mem_mb: 2000
 
 report:
   title: "lss-hybrid validation report (small test configuration)"

@@ -81,7 +81,6 @@ spinebench:
   max_range_levels: 5                   # multi-segment models up to L1-S1
   diagnosis_follower_N: [500.0, 1200.0] # follower load alone on L1-S1: posture, facet force per joint
   workers: 2
-  mem_mb: 6000
 
 report:
   title: "lss-hybrid validation report"

@@ -18,7 +18,8 @@ PACKAGES = ("preprocessing", "sim", "analysis")
 # and from every lower one. Folders of one layer may import each other sideways as long as no cycle results.
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("preprocessing.core",),
-    ("preprocessing.acquisition", "preprocessing.passive", "preprocessing.muscles", "preprocessing.mocap"),
+    ("preprocessing.acquisition", "preprocessing.passive", "preprocessing.muscles", "preprocessing.mocap",
+     "preprocessing.spinebench"),
     ("preprocessing.registration",),
     ("preprocessing.muscle_model",),
     ("sim.fe",),

@@ -25,7 +25,7 @@ rule spinebench:
         cfg=SPINEBENCH_CFG,
     threads: int(SPINEBENCH_CFG["workers"])
     resources:
-        mem_mb=int(SPINEBENCH_CFG["mem_mb"]),
+        mem_mb=3000,
     log:
         "logs/spinebench/spinebench.log",
     benchmark:

@@ -55,8 +55,3 @@ properties:
     maximum: 64
     default: 2
     description: simulations in parallel processes (also the rule's threads)
-  mem_mb:
-    type: integer
-    minimum: 100
-    default: 6000
-    description: memory of the rule [MB]
