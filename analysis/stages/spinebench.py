@@ -9,6 +9,7 @@ nothing is tuned to the scorecard); ``cfg`` the validated ``spinebench:`` sectio
 from __future__ import annotations
 
 import dataclasses
+import json
 import logging
 import math
 import time
@@ -122,9 +123,16 @@ def run_spinebench(record: str | Path, sdf_grids: str | Path, passive_cfg: dict,
     opts = SolverOptions.from_mapping(passive_cfg)
     data = load_passive_spine(reference_data.vhp_geometry(Path(record).parent))
     bar = tqdm(total=len(p.simulations), desc="SpineBench simulations")
+    partial = Path(out["simulations"]).with_suffix(".partial.jsonl")    # progress file, removed when done
+    partial.parent.mkdir(parents=True, exist_ok=True)
+    partial.write_text("")
+
+    def done(sim, rows):
+        bar.update(1)
+        with partial.open("a") as fh:
+            fh.write(json.dumps({"simulation": dataclasses.asdict(sim), "records": rows}) + "\n")
     t1 = time.perf_counter()
-    results = run_simulations(data, options, opts, p.simulations, workers=int(cfg["workers"]),
-                              progress=lambda s: bar.update(1))
+    results = run_simulations(data, options, opts, p.simulations, workers=int(cfg["workers"]), progress=done)
     bar.close()
     sim_seconds = time.perf_counter() - t1
     values = {(m.test_id, m.row): evaluate(m, results) for m in p.measurements if m.applicable}
@@ -147,6 +155,7 @@ def run_spinebench(record: str | Path, sdf_grids: str | Path, passive_cfg: dict,
                                                len(results.get(s.key, [])) < len(s.stations)),
            "by_category": summary.to_dict(orient="records"), "citation": CITATION}
     write_text(out["page"], summary_page(summary, na_tests, card, rec, diag))
+    partial.unlink(missing_ok=True)
     write_json(out["record"], rec)
     log.info("scorecard: %s", "; ".join(f"{r.category} {r.rows_passed}/{r.rows_applicable} rows, "
                                        f"{r.tests_passed}/{r.tests_applicable} tests" for r in summary.itertuples()))

@@ -611,23 +611,24 @@ def _worker(sim: Simulation) -> list[dict]:
 
 
 def run_simulations(data, options: SpineOptions, opts: SolverOptions, sims, workers: int = 1, progress=None) -> dict:
-    """Run the simulations (independent; ``workers`` > 1: forked processes); sim key -> records."""
+    """Run the simulations (independent; ``workers`` > 1: forked processes); sim key -> records.
+    ``progress(sim, records)`` is called after each simulation (e.g. to write a progress file)."""
     runner = SimulationRunner(data, options, opts)
     out = {}
-    # the most expensive (largest models, most stations) first, so the pool stays busy
-    order = sorted(sims, key=lambda s: (-len(s.levels), -len(s.stations)))
+    # small models first: an interrupted run has answered most tests (the progress file keeps them)
+    order = sorted(sims, key=lambda s: (len(s.levels), len(s.stations), s.name))
     if workers > 1 and len(order) > 1:
         with multiprocessing.get_context("fork").Pool(min(workers, len(order)), initializer=_init_worker,
                                                       initargs=(runner,)) as pool:
             for s, r in zip(order, pool.imap(_worker, order)):
                 out[s.key] = r
                 if progress is not None:
-                    progress(s)
+                    progress(s, r)
     else:
         for s in order:
             out[s.key] = runner(s)
             if progress is not None:
-                progress(s)
+                progress(s, out[s.key])
     return out
 
 
