@@ -25,7 +25,7 @@ rule spinebench:
         cfg=SPINEBENCH_CFG,
     threads: int(SPINEBENCH_CFG["workers"])
     resources:
-        mem_mb=3000,
+        mem_mb=3500,
     log:
         "logs/spinebench/spinebench.log",
     benchmark:
