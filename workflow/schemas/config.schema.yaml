@@ -19,6 +19,7 @@ properties:
   registration: {type: object, default: {}}
   muscle_model: {type: object, default: {}}
   abdominal: {type: object, default: {}}
+  spinebench: {type: object, default: {}}
   report:
     type: object
     additionalProperties: false
