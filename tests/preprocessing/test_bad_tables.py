@@ -293,7 +293,10 @@ def test_shipped_tables_load():
     ta = load_ta_parameters(DATA / "transversus_abdominis.csv")
     assert sum(int(ta[k].value) for k in ("costal_fascicles", "thoracolumbar_fascia_fascicles",
                                           "iliac_crest_fascicles")) == int(ta["fascicles_per_side"].value) == 10
-    assert len(read_manifest(DATA / "reference_manifest.csv")) == 338
+    manifest = read_manifest(DATA / "reference_manifest.csv")
+    counts = {d: sum(e.dataset == d for e in manifest) for d in {e.dataset for e in manifest}}
+    assert counts == {"vhp_lss": counts["vhp_lss"], "christophy_lumbar": counts["christophy_lumbar"], "spinebench": 144}
+    assert counts["vhp_lss"] + counts["christophy_lumbar"] == 338
     vals = load_invivo_reference(DATA / "invivo_reference.csv")
     assert max(v.value for v in vals if v.quantity == "idp") == pytest.approx(2.3)
     assert len(load_invivo_gaps(DATA / "invivo_gaps.csv")) == 5
