@@ -39,6 +39,7 @@ import scipy.sparse.linalg as spla
 
 from preprocessing.core.fileio import write_json
 from preprocessing.passive.passive_model import load_passive_spine
+from sim.benchmarks.passive import status_MB
 from sim.fe.assembly import evaluate
 from sim.fe.kernels import compile_plan, evaluate_compiled
 from sim.forces.elements import StepInputs
@@ -71,19 +72,11 @@ print(t1 - t0, time.perf_counter() - t2)
 
 
 def _rss_MB() -> float:
-    with open("/proc/self/status") as fh:
-        for line in fh:
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024
-    return float("nan")
+    return status_MB("VmRSS")
 
 
 def _hwm_MB() -> float:
-    with open("/proc/self/status") as fh:
-        for line in fh:
-            if line.startswith("VmHWM:"):
-                return int(line.split()[1]) / 1024
-    return float("nan")
+    return status_MB("VmHWM")
 
 
 def _reset_hwm() -> bool:

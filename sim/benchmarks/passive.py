@@ -38,12 +38,21 @@ from sim.solver import newton as solver
 log = logging.getLogger(__name__)
 
 
-def _rss_MB() -> float:
-    with open("/proc/self/status") as fh:
-        for line in fh:
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024
+def status_MB(field: str = "VmRSS") -> float:
+    """A memory figure of this process from /proc/self/status (``VmRSS`` resident, ``VmHWM`` peak) [MB];
+    NaN where the file or the field is missing (not Linux)."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith(field + ":"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
     return float("nan")
+
+
+def _rss_MB() -> float:
+    return status_MB("VmRSS")
 
 
 def _t(f, *a, repeat=1, **k):

@@ -20,17 +20,16 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-import multiprocessing
 import numpy as np
 import pandas as pd
 
 from preprocessing.core.errors import LSSInputError
 from preprocessing.core.fileio import atomic_path
-from preprocessing.core.signals import terminate_pool_on_sigterm
 from sim.bodies.multibody import kinematics
 from sim.forces.elements import StepInputs
 from sim.forces.loads import LoadCase, moment_in_load_frame
 from sim.model.outputs import summarise
+from sim.studies.parallel import run_each
 from sim.solver.newton import SolverOptions, State, assemble, new_workspace, solve_static
 
 log = logging.getLogger(__name__)
@@ -138,18 +137,6 @@ class CaseRunner:
         return run_case(self.model, self.ref_state, case, self.opts, self.n_output)
 
 
-_RUNNER: CaseRunner | None = None       # set once per worker process by _init_worker (fork start method)
-
-
-def _init_worker(runner: CaseRunner) -> None:
-    global _RUNNER
-    _RUNNER = runner
-
-
-def _worker_case(case: RomCase) -> list[dict]:
-    return _RUNNER(case)
-
-
 def run_rom(model, ref_state: State, cases, opts: SolverOptions, n_output: int = 5, progress=None,
             workers: int = 1, partial: str | Path | None = None) -> pd.DataFrame:
     """Run the cases (independent, each from the reference state); ``workers`` > 1 forks processes
@@ -164,19 +151,10 @@ def run_rom(model, ref_state: State, cases, opts: SolverOptions, n_output: int =
                 pd.DataFrame(rows, columns=list(COLUMNS)).to_csv(tmp, index=False, float_format="%.6g")
         if progress is not None:
             progress(c)
-    if workers > 1 and len(cases) > 1:
-        with multiprocessing.get_context("fork").Pool(min(workers, len(cases)), initializer=_init_worker,
-                                                      initargs=(runner,)) as pool, \
-                terminate_pool_on_sigterm(pool):             # a SIGTERM to the stage ends its workers too
-            for c, r in zip(cases, pool.imap(_worker_case, cases)):
-                rows += r
-                log.info("ROM case %s done (%d rows)", c.name, len(r))
-                done(c)
-    else:
-        for c in cases:
-            log.info("ROM case %s (%.2f Nm, FL %.0f N)", c.name, c.moment_Nm, c.follower_N)
-            rows += runner(c)
-            done(c)
+    for c, r in run_each(runner, cases, workers):
+        rows += r
+        log.info("ROM case %s (%.2f Nm, FL %.0f N) done (%d rows)", c.name, c.moment_Nm, c.follower_N, len(r))
+        done(c)
     return pd.DataFrame(rows, columns=list(COLUMNS))
 
 

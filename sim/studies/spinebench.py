@@ -31,7 +31,6 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
-import multiprocessing
 import re
 import time
 from dataclasses import dataclass, field
@@ -45,6 +44,7 @@ from sim.forces.loads import LoadCase, PointForce, moment_in_load_frame
 from sim.model.outputs import cardan_yxz, summarise
 from sim.model.spine import LEVEL_BODIES, LEVELS, VERTEBRAE, SpineOptions, build_spine_model
 from sim.solver.newton import SolverOptions, assemble, new_workspace, reference_state, solve_static
+from sim.studies.parallel import run_each
 
 log = logging.getLogger(__name__)
 
@@ -598,18 +598,6 @@ class SimulationRunner:
         return rows
 
 
-_RUNNER: SimulationRunner | None = None     # set once per worker process by _init_worker (fork start method)
-
-
-def _init_worker(runner: SimulationRunner) -> None:
-    global _RUNNER
-    _RUNNER = runner
-
-
-def _worker(sim: Simulation) -> list[dict]:
-    return _RUNNER(sim)
-
-
 def run_simulations(data, options: SpineOptions, opts: SolverOptions, sims, workers: int = 1, progress=None) -> dict:
     """Run the simulations (independent; ``workers`` > 1: forked processes); sim key -> records.
     ``progress(sim, records)`` is called after each simulation (e.g. to write a progress file)."""
@@ -617,18 +605,10 @@ def run_simulations(data, options: SpineOptions, opts: SolverOptions, sims, work
     out = {}
     # small models first: an interrupted run has answered most tests (the progress file keeps them)
     order = sorted(sims, key=lambda s: (len(s.levels), len(s.stations), s.name))
-    if workers > 1 and len(order) > 1:
-        with multiprocessing.get_context("fork").Pool(min(workers, len(order)), initializer=_init_worker,
-                                                      initargs=(runner,)) as pool:
-            for s, r in zip(order, pool.imap(_worker, order)):
-                out[s.key] = r
-                if progress is not None:
-                    progress(s, r)
-    else:
-        for s in order:
-            out[s.key] = runner(s)
-            if progress is not None:
-                progress(s, out[s.key])
+    for s, r in run_each(runner, order, workers):
+        out[s.key] = r
+        if progress is not None:
+            progress(s, r)
     return out
 
 
