@@ -75,7 +75,9 @@ class BodyGravity:
                 continue
             com = body.origin_ref if body.com_ref is None else np.asarray(body.com_ref, float)
             c = mb.carrier[b]
-            r = kin.R_WB[b] @ (com - mb.origin_ref[b]) + kin.p_WB[b] - kin.p_WB[c]   # carrier origin -> COM
+            # carrier origin -> COM; the offset p_WB[b] − p_WB[c] in parentheses: exactly 0 for a body that
+            # is its own carrier ((R r + p) − p is not R r in floating point)
+            r = kin.R_WB[b] @ (com - mb.origin_ref[b]) + (kin.p_WB[b] - kin.p_WB[c])
             f = body.mass * g
             W[6 * i:6 * i + 3] += f
             W[6 * i + 3:6 * i + 6] += np.cross(r, f)
@@ -136,7 +138,7 @@ class PointLoad:
         i = mb.dof_of_body[self.body]
         if i >= 0:
             c = mb.carrier[self.body]
-            r = kin.R_WB[self.body] @ (self.point_ref - mb.origin_ref[self.body]) + kin.p_WB[self.body] - kin.p_WB[c]
+            r = kin.R_WB[self.body] @ (self.point_ref - mb.origin_ref[self.body]) + (kin.p_WB[self.body] - kin.p_WB[c])
             f = ctx.inputs.load_factor * self.force
             W[6 * i:6 * i + 3] += f
             W[6 * i + 3:6 * i + 6] += np.cross(r, f)

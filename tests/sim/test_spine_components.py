@@ -246,6 +246,29 @@ def test_jacobian_mapped_forces_equal_potential_gradient():
     assert np.allclose(data2.oMf[fid].translation, P[6], atol=1e-12)
 
 
+def test_gravity_of_self_carried_bodies_is_the_closed_form_bitwise():
+    """For a body that is its own carrier the gravity lever arm is R_WB (c − o_ref) exactly (the
+    carrier offset p_WB[b] − p_WB[c] is exactly zero; (R r + p) − p would round): wrench and tangent
+    equal f = m g, r × f and −[f]×[r]× bit for bit, at several poses (Newton paths depend on it)."""
+    mb = mbm.build_multibody(_toy_table())
+    data = mb.model.createData()
+    g = np.asarray(mb.model.gravity.linear, float)
+    for _ in range(5):
+        q = pin.integrate(mb.model, mb.neutral(), 0.3 * RNG.standard_normal(mb.nv))
+        kin = mbm.kinematics(mb, data, q)
+        res = _gravity(mb, kin, tangent=True)
+        for b, body in enumerate(mb.bodies):
+            i = mb.dof_of_body[b]
+            if i < 0 or body.mass <= 0:
+                continue
+            assert mb.carrier[b] == b
+            r = kin.R_WB[b] @ (np.asarray(body.com_ref, float) - mb.origin_ref[b])
+            f = body.mass * g
+            assert np.array_equal(res.W[6 * i:6 * i + 3], f)
+            assert np.array_equal(res.W[6 * i + 3:6 * i + 6], np.cross(r, f))
+            assert np.array_equal(res.Kbb[6 * i + 3:6 * i + 6, 6 * i + 3:6 * i + 6], -(mbm.skew(f) @ mbm.skew(r)))
+
+
 def test_absolute_increment_moves_bodies_by_delta_and_mass_matrix_block_diagonal():
     mb = mbm.build_multibody(_toy_table())
     data = mb.model.createData()
