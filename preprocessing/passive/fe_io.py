@@ -304,7 +304,10 @@ def jacobian_dets(coords: np.ndarray, conn: np.ndarray, cell_type: str, where: s
 def element_volumes(coords: np.ndarray, conn: np.ndarray, cell_type: str) -> np.ndarray:
     """Exact volumes [m^3]: trilinear hex by 2x2x2 Gauss, linear wedge by 3-point triangle x 2-point Gauss."""
     det = jacobian_dets(coords, conn, cell_type, "gauss")
-    return det @ REFERENCE_ELEMENTS[cell_type].gauss_weights
+    w = REFERENCE_ELEMENTS[cell_type].gauss_weights
+    if np.all(w == w[0]):     # equal weights (hex8, wedge6): pairwise sum, then the weight (no BLAS dot order)
+        return det.sum(axis=1) * w[0]
+    return det @ w
 
 
 def check_orientation(coords: np.ndarray, conn: np.ndarray, cell_type: str, elem_ids: np.ndarray,
