@@ -20,8 +20,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from _contact import push_facets_into_contact  # tests/sim helper module
-from conftest import segment_options
+from _helpers import push_facets_into_contact, segment_options  # tests/sim helper module
 from sim.bodies.multibody import kinematics
 from sim.forces.elements import Context, StepInputs
 from sim.forces.loads import LoadCase, moment_in_load_frame

@@ -10,7 +10,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from _contact import push_facets_into_contact  # tests/sim helper module
+from _helpers import push_facets_into_contact  # tests/sim helper module
 from sim.bodies import multibody as mbm
 from sim.bodies.multibody import kinematics, skew
 from sim.forces.elements import Context, ElementResult, StepInputs

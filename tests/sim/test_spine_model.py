@@ -16,7 +16,7 @@ import pytest
 
 from preprocessing.core.errors import LSSInputError
 from sim import fe
-from _contact import push_facets_into_contact  # tests/sim helper module
+from _helpers import push_facets_into_contact  # tests/sim helper module
 from sim.bodies.multibody import kinematics
 from sim.forces.elements import Context, StepInputs
 from sim.forces.loads import BodyGravity, LoadCase, moment_in_load_frame

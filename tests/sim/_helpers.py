@@ -1,8 +1,16 @@
-"""Test helper of the sim tests: push the free facet nodes into contact with their articular process."""
+"""Helpers of the sim tests: the L4/5 segment options, and facets pushed into contact with their articular process."""
 import numpy as np
 
 from sim.bodies.multibody import kinematics
+from sim.model.spine import SpineOptions
 from sim.solver import newton as solver
+
+
+def segment_options(cache, **kw) -> SpineOptions:
+    """L4/5 segment, L4 dynamic, no follower path, 0.5 mm SDF grid (fast to build)."""
+    base = dict(levels=("L45",), dynamic=("L4",), follower=False, sdf_spacing_m=0.5e-3, sdf_cache_dir=cache)
+    base.update(kw)
+    return SpineOptions(**base)
 
 
 def push_facets_into_contact(model, st, depth):
