@@ -9,30 +9,19 @@ import pytest
 
 opensim = pytest.importorskip("opensim", reason="optional OpenSim Python package not installed (pip install opensim)")
 
-from preprocessing.muscle_model import completion as mc  # noqa: E402
-from preprocessing.muscle_model import musculotendon as mt  # noqa: E402
-from preprocessing.muscle_model import osim_export as ox  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).parent))
-from test_muscle_completion import _bbox_transforms  # noqa: E402
+from test_muscle_outputs import model  # noqa: E402,F401  (the exported model, built once per module)
 
 pytestmark = pytest.mark.opensim
 
 
-def test_opensim_lengths(christophy_geometry, vhp_geometry, tmp_path, data_dir, reference_skeleton, auxiliary_bodies,
-                         ta_parameters):
-    T = _bbox_transforms(christophy_geometry, vhp_geometry, reference_skeleton)
-    full, thorax, lref, extras = mc.build_completed_model(christophy_geometry, vhp_geometry, T, reference_skeleton,
-                                                          auxiliary_bodies, ta_parameters)
-    params = mt.compute_parameters(full, lref, mt.MusculotendonSettings.from_mapping({}),
-                                   mt.load_sarcomere_lengths(data_dir / "muscle_sarcomere_lengths.csv"))
-    masses = ox.body_masses_for_export({n: b.mesh for n, b in extras["target_bones"].items()},
-                                       reference_skeleton, extras["com_by_body"]["thorax"])
-    path = tmp_path / "lss_muscles.osim"
-    ox.write_osim(path, full, params, auxiliary_bodies, masses)
-    model = opensim.Model(str(path))
-    state = model.initSystem()
-    muscles = model.getMuscles()
+def test_opensim_lengths(model):
+    full, _, folder = model
+    path = folder / "lss_muscles.osim"
+    osim = opensim.Model(str(path))
+    state = osim.initSystem()
+    muscles = osim.getMuscles()
     assert muscles.getSize() == len(full)
     diffs = {}
     for i in range(muscles.getSize()):
