@@ -21,7 +21,7 @@ CERTAINTY = ("A", "B", "C")
 
 REFERENCE_SCHEMA = TableSchema("in vivo reference table", (
     Column("quantity"), Column("level"), Column("posture"), Column("value", "float"), Column("unit"),
-    Column("certainty"), Column("nearest_load_case", required=False), Column("source")),
+    Column("certainty", choices=CERTAINTY), Column("nearest_load_case", required=False), Column("source")),
     unique_together=(("quantity", "level", "posture"),))
 
 GAPS_SCHEMA = TableSchema("in vivo gap table", (
@@ -57,9 +57,6 @@ def load_invivo_reference(path: str | Path) -> tuple[InvivoValue, ...]:
             raise LSSInputError(path, f"{q} in {r['unit']!r}", line=i, location="column unit", expected=unit)
         check_number(r["value"], f"{q} value", lo=lo, hi=hi, lo_open=q == "idp", unit=unit, file=path, line=i,
                      location="column value")
-        if r["certainty"] not in CERTAINTY:
-            raise LSSInputError(path, f"certainty {r['certainty']!r}", line=i, location="column certainty",
-                                expected=" or ".join(CERTAINTY))
         out.append(InvivoValue(q, r["level"], r["posture"], float(r["value"]), unit, r["certainty"],
                                r["nearest_load_case"], r["source"]))
     return tuple(out)

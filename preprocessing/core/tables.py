@@ -30,6 +30,7 @@ class Column:
 
     ``min``/``max`` are inclusive unless ``min_open``/``max_open``. An empty cell of an optional
     ``float`` column reads as NaN (meaning "not given"); a written ``nan``/``inf`` is always an error.
+    ``choices``: the allowed values of a ``str`` column (None: any text).
     """
 
     name: str
@@ -41,10 +42,13 @@ class Column:
     required: bool = True
     unique: bool = False
     unit: str = ""
+    choices: tuple[str, ...] | None = None
 
     def __post_init__(self) -> None:
         if self.type not in TYPES:
             raise ValueError(f"column {self.name}: unknown type {self.type!r}")
+        if self.choices is not None and self.type != "str":
+            raise ValueError(f"column {self.name}: choices need a str column")
 
 
 @dataclass(frozen=True)
@@ -124,6 +128,8 @@ def _value(path: Path, line: int, col: Column, cell: str):
                                 + (f" in {col.unit}" if col.unit else ""))
         return float("nan") if col.type == "float" else ("" if col.type == "str" else None)
     if col.type == "str":
+        if col.choices is not None and s not in col.choices:
+            raise LSSInputError(path, f"{col.name} {s!r}", line=line, location=where, expected=" or ".join(col.choices))
         return s
     if col.type == "bool01":
         if s not in ("0", "1"):

@@ -167,7 +167,7 @@ MAX_SIZE_M = 2.0
 SCHEMA = TableSchema("auxiliary body table", (
     Column("name", unique=True),
     Column("table1_row", "int", min=1, unique=True),
-    Column("geometry"),
+    Column("geometry", choices=GEOMETRIES),
     *(Column(c, "float", min=0.0, min_open=True, max=MAX_SIZE_M, required=False, unit="m")
       for c in ("dim_x_m", "dim_y_m", "dim_z_m", "radius_m", "length_m")),
     *(Column(f"t{a}_m", "float", min=-MAX_SIZE_M, max=MAX_SIZE_M, unit="m") for a in "xyz"),
@@ -182,9 +182,6 @@ def load_auxiliary_bodies(path: str | Path) -> AuxiliaryBodySet:
     out = []
     for i, row in read_table(path, SCHEMA):
         geom = row["geometry"]
-        if geom not in GEOMETRIES:
-            raise LSSInputError(path, f"geometry {geom!r}", line=i, location="column geometry",
-                                expected=" or ".join(GEOMETRIES))
         order = row["rotation_order"] or "XYZ"
         if sorted(order) != ["X", "Y", "Z"]:
             raise LSSInputError(path, f"rotation order {order!r}", line=i, location="column rotation_order",
