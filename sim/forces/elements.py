@@ -9,7 +9,9 @@ type, :class:`ElementResult`:
   forces): ``evaluate(ctx, tangent)``, results in the global 6n absolute-twist layout.
 
 Each returns the forces (point forces f, and/or body wrenches W: world force, moment about the
-body frame origin), the tangent −∂(f, W)/∂(X, δ), the energy where the element has a potential
+body frame origin), the tangent −∂(f, W)/∂(X, δ), for velocity-dependent body elements (muscle
+force–velocity, damping) also −∂W/∂V (the solver adds it through ∂V/∂δ of the backward-Euler
+step; the body twists V are in the :class:`Context`), the energy where the element has a potential
 (else 0), and ``d_inputs``: the derivative of its forces with respect to named per-call inputs
 ("load_factor"; "excitations" for muscle-like elements), each with a trailing input axis.
 
@@ -38,6 +40,8 @@ class StepInputs:
     time: float = 0.0                          # [s]
     h: float = 0.0                             # time step [s] (0: static)
     excitations: np.ndarray = field(default_factory=lambda: np.zeros(0))   # (m,) [-], empty for the passive model
+    paths: object = None                       # frozen musculotendon path geometry of the step
+                                               # (sim.muscles.paths.PathGeometry), None without muscles
 
     @property
     def n_excitations(self) -> int:
@@ -53,6 +57,8 @@ class Context:
     load: object                               # sim.forces.loads.LoadCase
     inputs: StepInputs
     fe_executor: object = None                 # optional concurrent.futures executor for sim.fe.evaluate
+    V: np.ndarray | None = None                # (6n,) absolute twists of the dynamic bodies at this iterate
+                                               # (backward Euler: pose difference / h), None in static solves
 
 
 @dataclass
@@ -65,6 +71,7 @@ class ElementResult:
     Kxb: np.ndarray | None = None              # (3np,6k) −∂f/∂δ_b
     Kbx: np.ndarray | None = None              # (6k,3np) −∂W/∂X
     Kbb: np.ndarray | None = None              # (6k,6k) −∂W/∂δ_b
+    Cbb: np.ndarray | None = None              # body elements: (6n,6n) −∂W/∂V (velocity-dependent forces)
     d_inputs: dict = field(default_factory=dict)   # name -> (df (np,3,m) | None, dW (6k,m) | None)
     detail: object = None                      # element-specific result (for outputs)
 

@@ -234,14 +234,23 @@ def _disc_plane(disc):
 
 
 # ------------------------------------------------------------------------------------ build
-def build_spine_model(data, options: SpineOptions = SpineOptions()) -> SpineModel:
-    """Assemble the frozen model from the importer output (preprocessing.passive.passive_model)."""
+def build_spine_model(data, options: SpineOptions = SpineOptions(), bodies: tuple | None = None,
+                      frames: tuple = (), body_elements: tuple = (), gravity: np.ndarray | None = None) -> SpineModel:
+    """Assemble the frozen model from the importer output (preprocessing.passive.passive_model).
+
+    The active model extends it: ``bodies`` replaces the passive body table (it must begin with the
+    rows of :data:`VERTEBRAE` in that order, which the blocks address by index; further rows such as
+    the thorax or auxiliary bodies follow), ``frames`` adds Pinocchio point frames, ``body_elements``
+    adds body force elements (muscles, FrameSpring, IAP) after gravity, ``gravity`` the world
+    gravity vector (default: the ArtiSynth MechModel default of the passive model)."""
     levels = tuple(options.levels)
     for lv in levels:
         if lv not in LEVELS:
             raise ValueError(f"unknown level {lv!r}, expected one of {LEVELS}")
     props = {v: mass_properties(data.vertebrae[v].whole, data.vertebrae[v].body) for v in VERTEBRAE}
-    table = vertebra_bodies(props, options.dynamic)
+    table = vertebra_bodies(props, options.dynamic) if bodies is None else tuple(bodies)
+    if tuple(b.name for b in table[:len(VERTEBRAE)]) != VERTEBRAE:
+        raise ValueError(f"the body table must begin with {VERTEBRAE}, got {[b.name for b in table[:6]]}")
     verts_fl = [v for v in VERTEBRAE if any(v in LEVEL_BODIES[lv] for lv in levels)] if options.follower else []
     pframes = []
     for sgn, side in ((+1.0, "l"), (-1.0, "r")):
@@ -252,7 +261,8 @@ def build_spine_model(data, options: SpineOptions = SpineOptions()) -> SpineMode
     for v in FRAME_AXES:
         if v in options.dynamic:
             pframes.append(PointFrame(f"{v}_load_frame", v, tuple(props[v].body_com)))
-    mb = build_multibody(table, pframes)
+    mb = build_multibody(table, tuple(pframes) + tuple(frames),
+                         *(() if gravity is None else (np.asarray(gravity, float),)))
     G = options.gravity
     blocks = []
     disc_area, disc_normal, disc_centre = {}, {}, {}
@@ -367,14 +377,14 @@ def build_spine_model(data, options: SpineOptions = SpineOptions()) -> SpineMode
                                     (StrandSet("FL", idx, ConstantTension(np.array([0.5, 0.5]))),), None,
                                     np.zeros(2 * m), np.zeros(2 * m), 0.0, {"vertebrae": tuple(verts)}, gravity=G,
                                     strand_element=FollowerPath, kernels=options.kernels))
-    frames = {}
+    load_frames = {}
     for v, (ax, az) in FRAME_AXES.items():
         Xa = np.asarray(ax, float); Xa /= np.linalg.norm(Xa)
         Za = np.asarray(az, float); Za -= Xa * (Za @ Xa); Za /= np.linalg.norm(Za)
         R0 = np.column_stack([Xa, np.cross(Za, Xa), Za])
-        frames[v] = (mb.origin_ref[VERTEBRAE.index(v)].copy(), R0)
-    body_elements = (BodyGravity(),) if G else ()
-    return SpineModel(mb, tuple(blocks), body_elements, options, frames, disc_area, disc_normal, disc_centre)
+        load_frames[v] = (mb.origin_ref[VERTEBRAE.index(v)].copy(), R0)
+    elements = ((BodyGravity(),) if G else ()) + tuple(body_elements)
+    return SpineModel(mb, tuple(blocks), elements, options, load_frames, disc_area, disc_normal, disc_centre)
 
 
 def vertebra_bodies(props: dict, dynamic: tuple[str, ...]) -> tuple[Body, ...]:

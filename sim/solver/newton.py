@@ -424,7 +424,9 @@ def assemble(model: SpineModel, ws: Workspace, state: State, load: LoadCase, inp
     mb = model.mb
     inputs = _inputs(state, inputs)
     kin = kinematics(mb, ws.data, state.q)
-    ctx = Context(kin, mb, load, inputs, ws.fe_executor)
+    Vv = absolute_difference(dyn.kin_n, kin, mb) / dyn.h if dyn is not None else None
+    ctx = Context(kin, mb, load, inputs, ws.fe_executor, Vv)
+    D = difference_jacobian(dyn.kin_n, kin, mb) if (dyn is not None and tangent) else None
     evs = [evaluate_block(model, ctx, blk, state.u[i], tangent, dyn, i, derivatives)
            for i, blk in enumerate(model.blocks)]
     n = model.n_rigid
@@ -441,6 +443,8 @@ def assemble(model: SpineModel, ws: Workspace, state: State, load: LoadCase, inp
         energy += r.energy
         if tangent and r.Kbb is not None:
             K += r.Kbb
+        if tangent and r.Cbb is not None and D is not None:
+            K += r.Cbb @ D / dyn.h                     # V = Δ(pose)/h: ∂V/∂δ = D/h
         for name in derivatives:
             if name in r.d_inputs and r.d_inputs[name][1] is not None:
                 dW = r.d_inputs[name][1]
@@ -463,11 +467,9 @@ def assemble(model: SpineModel, ws: Workspace, state: State, load: LoadCase, inp
             entry[1] = [np.zeros((3 * blk.n_free, entry[0].shape[-1])) for blk in model.blocks]
         dR[name] = tuple(entry)
     if dyn is not None:
-        Vv = absolute_difference(dyn.kin_n, kin, mb) / dyn.h
         R -= dyn.M @ (Vv - dyn.V_n) / dyn.h + dyn.C @ Vv
         if tangent:
             # exact: ∂V/∂δ = D/h with D the derivative of the SE(3) log of the step's rotation
-            D = difference_jacobian(dyn.kin_n, kin, mb)
             K += (dyn.M / dyn.h ** 2 + dyn.C / dyn.h) @ D
     ws.stats["assemblies"] += 1
     ws.stats["tangent_s" if tangent else "residual_s"] += time.perf_counter() - t0
@@ -779,9 +781,12 @@ class StaticResult:
 
 def solve_static(model: SpineModel, ws: Workspace, state: State, load: LoadCase,
                  opts: SolverOptions = SolverOptions(), lam_start: float | None = None, lam_end: float = 1.0,
-                 raise_on_failure: bool = True, progress=None) -> tuple[State, StaticResult]:
+                 raise_on_failure: bool = True, progress=None,
+                 inputs: StepInputs | None = None) -> tuple[State, StaticResult]:
     """Load stepping λ: lam_start → lam_end with automatic cut-back; returns the last converged
-    state (at λ = lam_end when converged) and the record."""
+    state (at λ = lam_end when converged) and the record. ``inputs``: the other per-call inputs
+    held during the solve (excitations, path geometry; default none)."""
+    base = inputs if inputs is not None else StepInputs()
     t0 = time.perf_counter()
     lam = state.load_factor if lam_start is None else lam_start
     state = state.replace(load_factor=float(lam))
@@ -796,8 +801,8 @@ def solve_static(model: SpineModel, ws: Workspace, state: State, load: LoadCase,
             target = min(lam + dl, lam_end) if dl > 0 else max(lam + dl, lam_end)
         first = False
         saved = state
-        start = _predict(model, ws, state, load, target) if opts.predictor else None
-        inputs = StepInputs(load_factor=target, time=state.time)
+        start = _predict(model, ws, state, load, target, base) if opts.predictor else None
+        inputs = dataclasses.replace(base, load_factor=target, time=state.time, h=0.0)
         # the factors left by the previous converged step belong to (nearly) this configuration: the
         # first iteration of the next step reuses them (modified Newton refactorises if it is slow)
         new, info = newton(model, ws, start or state, load, inputs, opts, reuse=ws.factors is not None)
@@ -835,7 +840,8 @@ def solve_static(model: SpineModel, ws: Workspace, state: State, load: LoadCase,
     return state, StaticResult(True, lam, steps, iters, hist, time.perf_counter() - t0)
 
 
-def _predict(model: SpineModel, ws: Workspace, state: State, load: LoadCase, target: float) -> State | None:
+def _predict(model: SpineModel, ws: Workspace, state: State, load: LoadCase, target: float,
+             base: StepInputs = StepInputs()) -> State | None:
     """Secant predictor: extrapolate the last converged increment (same load case) to λ = target."""
     if ws.prev is None or ws.prev[0] != load.name:
         return None
@@ -851,7 +857,7 @@ def _predict(model: SpineModel, ws: Workspace, state: State, load: LoadCase, tar
     pred = state.replace(q=apply_increment(mb, kin1, d, ratio),
                          u=tuple(a + ratio * (a - b) for a, b in zip(state.u, u0)))
     try:
-        assemble(model, ws, pred, load, StepInputs(load_factor=target), tangent=False)
+        assemble(model, ws, pred, load, dataclasses.replace(base, load_factor=target, h=0.0), tangent=False)
     except InvertedElementError:
         return None
     return pred
@@ -902,7 +908,7 @@ def _step(model, ws, state, load, inputs, opts, max_iterations, cutbacks):
     h = float(inputs.h)
     dyn = _dyn_context(model, ws, state, h, opts)
     o = dataclasses.replace(opts, max_iterations=max_iterations)
-    end = StepInputs(load_factor=inputs.load_factor, time=state.time + h, h=h, excitations=inputs.excitations)
+    end = dataclasses.replace(inputs, time=state.time + h, h=h)
     new, info = newton(model, ws, state, load, end, o, dyn=dyn, reuse=ws.factors is not None)
     if info.converged:
         return _advance(model, ws, state, new, dyn), StepInfo(True, info.iterations, info.history,
@@ -942,7 +948,7 @@ def excitation_response(model: SpineModel, ws: Workspace, state: State, load: Lo
     h = float(inputs.h)
     new, info = _step(model, ws, state, load, inputs, opts, max_iterations, 0)
     dyn = _dyn_context(model, ws, state, h, opts)
-    end = StepInputs(load_factor=inputs.load_factor, time=state.time + h, h=h, excitations=inputs.excitations)
+    end = dataclasses.replace(inputs, time=state.time + h, h=h)
     asm = assemble(model, ws, new, load, end, tangent=True, dyn=dyn, derivatives=("excitations",))
     fac = factorise(model, ws, asm, opts.factorisation)
     ws.factors = fac
