@@ -40,6 +40,7 @@ class StepInputs:
     time: float = 0.0                          # [s]
     h: float = 0.0                             # time step [s] (0: static)
     excitations: np.ndarray = field(default_factory=lambda: np.zeros(0))   # (m,) [-], empty for the passive model
+    gravity_scale: float = 1.0                 # factor on gravity (the active model ramps it up from 0) [-]
     paths: object = None                       # frozen musculotendon path geometry of the step
                                                # (sim.muscles.paths.PathGeometry), None without muscles
 

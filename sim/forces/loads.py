@@ -9,7 +9,8 @@
   (:func:`moment_in_load_frame`). Signs: +M_y flexion, −M_y extension, +M_x right lateral bending,
   +M_z axial rotation to the left.
 * Gravity (:class:`BodyGravity` on the rigid bodies, :class:`NodalGravity` on lumped FE node
-  masses) and ligament pre-tension are *not* ramped: they define the reference (settled) state.
+  masses) and ligament pre-tension are *not* ramped by λ: they define the reference (settled) state
+  (the active model starts without gravity and ramps it by ``StepInputs.gravity_scale``).
 """
 from __future__ import annotations
 
@@ -64,7 +65,7 @@ class BodyGravity:
     def evaluate(self, ctx: Context, tangent: bool = True) -> ElementResult:
         mb: Multibody = ctx.mb
         kin = ctx.kin
-        g = np.asarray(mb.model.gravity.linear, float)
+        g = ctx.inputs.gravity_scale * np.asarray(mb.model.gravity.linear, float)
         n = mb.n_bodies
         W = np.zeros(6 * n)
         K = np.zeros((6 * n, 6 * n)) if tangent else None
@@ -95,7 +96,7 @@ class NodalGravity:
     name: str = "gravity"
 
     def evaluate(self, ctx: Context, X: np.ndarray, tangent: bool = True) -> ElementResult:
-        g = np.asarray(ctx.mb.model.gravity.linear, float)
+        g = ctx.inputs.gravity_scale * np.asarray(ctx.mb.model.gravity.linear, float)
         return ElementResult(energy=-float(np.sum(self.mass * (X @ g))), f=self.mass[:, None] * g)
 
 
