@@ -33,7 +33,7 @@ Supplementary S1, are not available):
   the target through the substitute-thorax transform of the registration stage; the centroid of each
   vertebral body is estimated as the mean of the mesh vertices in the anterior half of the vertebra's
   antero-posterior extent (:data:`VB_ANTERIOR_FRACTION`; on the VHP lumbar meshes, where the vertebral
-  body is a separate mesh, this rule is within 3 mm of the body centroid). Each slice COM lies the
+  body is a separate mesh, this rule is within 3.5 mm of the body centroid). Each slice COM lies the
   Pearsall 1996 CM−VC offset anterior (world x) of its centroid; y = 0 by the model's symmetry.
 * Head and neck (de Leva 1996 segment VERT–CERV): COM 49.98 % of 242.9 mm above the cervicale (the
   cervicale estimated as the posterior-most point of the T1 mesh moved up by one vertebral level,

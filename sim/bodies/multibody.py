@@ -163,27 +163,30 @@ def build_multibody(bodies, frames=(), gravity: np.ndarray = GRAVITY) -> Multibo
     model.name = "lss_spine"
     model.gravity = pin.Motion(np.asarray(gravity, float), np.zeros(3))
     joint_of = -np.ones(nb, dtype=np.int64)
-    pending = [i for i, b in enumerate(bodies) if b.kind == "dynamic"]
-    order = []
-    while pending:                                            # parents before children
-        progressed = False
-        for i in list(pending):
-            p = bodies[i].parent
-            if p is None or (p in index and joint_of[index[p]] >= 0):
-                if p is not None and bodies[index[p]].kind != "dynamic":
-                    raise ValueError(f"dynamic body {bodies[i].name}: parent {p} is not dynamic")
-                pj = 0 if p is None else int(joint_of[index[p]])
-                po = np.zeros(3) if p is None else origin[index[p]]
-                jid = model.addJoint(pj, pin.JointModelFreeFlyer(), pin.SE3(np.eye(3), origin[i] - po),
-                                     f"{bodies[i].name}_joint")
-                model.appendBodyToJoint(jid, _inertia(bodies[i]), pin.SE3.Identity())
-                model.addBodyFrame(bodies[i].name, jid, pin.SE3.Identity(), 0)
-                joint_of[i] = jid
-                order.append(i)
-                pending.remove(i)
-                progressed = True
-        if not progressed:
-            raise ValueError(f"dynamic bodies with unknown or cyclic parents: {[bodies[i].name for i in pending]}")
+    dyn = [i for i, b in enumerate(bodies) if b.kind == "dynamic"]
+    for i in dyn:
+        p = bodies[i].parent
+        if p is not None and p in index and bodies[index[p]].kind != "dynamic":
+            raise ValueError(f"dynamic body {bodies[i].name}: parent {p} is not dynamic")
+    children = {i: [j for j in dyn if bodies[j].parent == bodies[i].name] for i in dyn}
+    # depth-first (parents before children, every subtree contiguous in the joint order, as
+    # Pinocchio's recursive algorithms (crba, nvSubtree) assume); roots and children in table order
+    order, stack = [], [i for i in reversed(dyn) if bodies[i].parent is None]
+    while stack:
+        i = stack.pop()
+        p = bodies[i].parent
+        pj = 0 if p is None else int(joint_of[index[p]])
+        po = np.zeros(3) if p is None else origin[index[p]]
+        jid = model.addJoint(pj, pin.JointModelFreeFlyer(), pin.SE3(np.eye(3), origin[i] - po),
+                             f"{bodies[i].name}_joint")
+        model.appendBodyToJoint(jid, _inertia(bodies[i]), pin.SE3.Identity())
+        model.addBodyFrame(bodies[i].name, jid, pin.SE3.Identity(), 0)
+        joint_of[i] = jid
+        order.append(i)
+        stack.extend(reversed(children[i]))
+    if len(order) != len(dyn):
+        raise ValueError("dynamic bodies with unknown or cyclic parents: "
+                         f"{[bodies[i].name for i in dyn if i not in order]}")
     carrier = -np.ones(nb, dtype=np.int64)
     for i, b in enumerate(bodies):
         if b.kind == "dynamic":
