@@ -19,11 +19,11 @@ S_AP = np.array([0.02, 0.01, 0.06])          # lever of the plate's rotation in 
 def ap_pose(index: dict):
     """AP pose callback: half the thorax rotation, 0.4 of its displacement, plus a rotation lever
     (identity pose at the reference)."""
-    th, ap = index["thorax"], index["AP"]
+    th = index["thorax"]
 
     def pose(R, p):
         Rh = pin.exp3(0.5 * pin.log3(R[th]))
-        return Rh, O_AP + 0.4 * (p[th] - O_THORAX) + Rh @ S_AP - S_AP + 0.0 * p[ap]
+        return Rh, O_AP + 0.4 * (p[th] - O_THORAX) + Rh @ S_AP - S_AP
     return pose
 
 

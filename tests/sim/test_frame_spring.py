@@ -10,7 +10,7 @@ import pytest
 from sim.bodies.multibody import skew
 from sim.forces.frame_spring import (FrameSpring, RotAxisFrameMaterial, abdominal_plate_material,
                                      frame_with_x_axis)
-from tests.sim._iap_helpers import (O_AP, fd_gradient, fd_tangent, moved, random_delta, reference, table)
+from _iap_helpers import O_AP, fd_gradient, fd_tangent, moved, random_delta, reference, table  # tests/sim helper module
 
 N_IN = np.array([-1.0, 0.0, 0.2]) / np.linalg.norm([-1.0, 0.0, 0.2])   # inward plate normal (posterior, tilted)
 X_SPRING = O_AP + np.array([0.01, 0.005, -0.01])                      # spring frames, off the body origins

@@ -9,7 +9,7 @@ import pytest
 
 from sim.forces.frame_spring import FrameSpring, abdominal_plate_material, frame_with_x_axis
 from sim.forces.iap import MMHG_PA, AbdominalCavity, IntraAbdominalPressure, diaphragm_centre
-from tests.sim._iap_helpers import (O_AP, O_L1, fd_tangent, moved, random_delta, reference, table)
+from _iap_helpers import O_AP, O_L1, fd_tangent, moved, random_delta, reference, table  # tests/sim helper module
 
 N_IN = np.array([-1.0, 0.0, 0.0])                       # inward (posterior) plate normal
 T12 = np.array([-0.01, 0.0, 0.30])
