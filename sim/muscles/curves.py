@@ -39,6 +39,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from sim.muscles.millard_kernels import BEZIER, HERMITE
+
 #: names of the curve sets (:func:`millard_curves`)
 CURVE_SETS = ("artisynth", "opensim")
 
@@ -78,6 +80,12 @@ class Curve:
         """x of the knots (Hermite) or segment ends (Bezier): the points where the pieces join."""
         raise NotImplementedError
 
+    @property
+    def kernel_data(self) -> tuple:   # pragma: no cover - interface
+        """The packed arrays of :func:`sim.muscles.millard_kernels.millard_rigid_tendon` (kind, breaks, xref, P,
+        Q, seed_x, seed_su, ends)."""
+        raise NotImplementedError
+
 
 # ----------------------------------------------------------------------------------------------------------------
 # cubic Hermite splines (ArtiSynth)
@@ -97,7 +105,8 @@ class HermiteCurve(Curve):
     y: np.ndarray            # (n,)
     dy: np.ndarray           # (n,)
     _xref: np.ndarray = field(init=False, repr=False)     # (n+1,) local origin of each piece
-    _poly: np.ndarray = field(init=False, repr=False)     # (n+1, 6) [c0, c1, c2, c3, 2 c2, 3 c3] of each piece
+    _c: tuple = field(init=False, repr=False)             # (c0, c1, c2, c3, 2 c2, 3 c3), each (n+1,), per piece
+    _kernel: tuple = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         x, y, dy = (_readonly(v) for v in (self.x, self.y, self.dy))
@@ -107,7 +116,6 @@ class HermiteCurve(Curve):
             raise ValueError(f"{self.name}: knot x must increase strictly, got {x.tolist()}")
         if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y)) and np.all(np.isfinite(dy))):
             raise ValueError(f"{self.name}: knots must be finite")
-        n = len(x)
         h = np.diff(x)
         y0s, y1s = y[:-1] / h, y[1:] / h                    # the operation order of Knot.computeCoefficients
         a2 = (-3.0 * y0s - 2.0 * dy[:-1] + 3.0 * y1s - dy[1:]) / h
@@ -119,10 +127,16 @@ class HermiteCurve(Curve):
         c1 = np.concatenate([[dy[0]], dy])
         c2 = np.concatenate([[0.0], a2, [0.0]])
         c3 = np.concatenate([[0.0], a3, [0.0]])
-        poly = np.stack([c0, c1, c2, c3, 2.0 * c2, 3.0 * c3], axis=1)
-        assert poly.shape == (n + 1, 6)
-        for name, v in (("x", x), ("y", y), ("dy", dy), ("_xref", _readonly(xref)), ("_poly", _readonly(poly))):
+        coeffs = tuple(_readonly(c) for c in (c0, c1, c2, c3, 2.0 * c2, 3.0 * c3))
+        for name, v in (("x", x), ("y", y), ("dy", dy), ("_xref", _readonly(xref)), ("_c", coeffs)):
             object.__setattr__(self, name, v)
+        empty = _readonly(np.zeros(0))
+        object.__setattr__(self, "_kernel", (HERMITE, x, self._xref, _readonly(np.stack(coeffs, axis=1)),
+                                             _readonly(np.zeros((0, 11))), empty, empty, _readonly(np.zeros(6))))
+
+    @property
+    def kernel_data(self) -> tuple:
+        return self._kernel
 
     @property
     def x_range(self) -> tuple[float, float]:
@@ -134,12 +148,11 @@ class HermiteCurve(Curve):
 
     def evaluate(self, x) -> tuple[np.ndarray, np.ndarray]:
         x = _as_float_array(x)
-        j = np.searchsorted(self.x, x, side="right")
-        d = x - self._xref[j]
-        c = self._poly[j]
-        c = np.moveaxis(c, -1, 0)
-        y = c[0] + d * (c[1] + d * (c[2] + d * c[3]))
-        dy = c[1] + d * (c[4] + d * c[5])
+        j = self.x.searchsorted(x, "right")
+        d = x - self._xref.take(j)
+        c0, c1, c2, c3, c4, c5 = (c.take(j) for c in self._c)
+        y = c0 + d * (c1 + d * (c2 + d * c3))
+        dy = c1 + d * (c4 + d * c5)
         return y, dy
 
 
@@ -332,7 +345,6 @@ def _corner_control_points(x0: float, y0: float, dydx0: float, x1: float, y1: fl
 
 
 _BINOM5 = np.array([1.0, 5.0, 10.0, 10.0, 5.0, 1.0])
-_BINOM4 = np.array([1.0, 4.0, 6.0, 4.0, 1.0])
 
 
 def _bernstein5(u: np.ndarray) -> np.ndarray:
@@ -342,10 +354,9 @@ def _bernstein5(u: np.ndarray) -> np.ndarray:
     return _BINOM5 * u ** i * (1.0 - u) ** (5 - i)
 
 
-def _bernstein4(u: np.ndarray) -> np.ndarray:
-    u = np.asarray(u, float)[..., None]
-    i = np.arange(5)
-    return _BINOM4 * u ** i * (1.0 - u) ** (4 - i)
+#: (6, 6) matrix W with B_i(u) = Σ_k W[i, k] u^k for the quintic Bernstein polynomials
+_BERNSTEIN_TO_MONOMIAL = np.array([[math.comb(5, i) * math.comb(5 - i, k - i) * (-1.0) ** (k - i) if k >= i else 0.0
+                                    for k in range(6)] for i in range(6)])
 
 
 def _artisynth_quintic_point(P: np.ndarray, u: float) -> tuple[float, float]:
@@ -404,8 +415,11 @@ class BezierCurve(Curve):
     _starts: np.ndarray = field(init=False, repr=False)       # (s,) P0.x of every segment
     _seed_x: np.ndarray = field(init=False, repr=False)       # sampled B_x over all segments (increasing)
     _seed_su: np.ndarray = field(init=False, repr=False)      # segment index + u at those samples
-    _dcx: np.ndarray = field(init=False, repr=False)          # (s, 5) control differences ×5 (derivative)
-    _dcy: np.ndarray = field(init=False, repr=False)
+    _mx: tuple = field(init=False, repr=False)                # monomial coefficients of B_x(u), 6 × (s,)
+    _my: tuple = field(init=False, repr=False)                # of B_y(u)
+    _dmx: tuple = field(init=False, repr=False)               # of B_x'(u), 5 × (s,)
+    _dmy: tuple = field(init=False, repr=False)
+    _kernel: tuple = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         cx, cy = _readonly(self.control_x), _readonly(self.control_y)
@@ -414,18 +428,28 @@ class BezierCurve(Curve):
         if not np.all(np.diff(cx, axis=1) >= 0) or not np.allclose(cx[1:, 0], cx[:-1, 5]):
             raise ValueError(f"{self.name}: segments must be contiguous with non-decreasing control abscissae")
         u = np.linspace(0.0, 1.0, _BEZIER_SEED_SAMPLES)
-        B = _bernstein5(u)                                   # (N, 6)
-        xs = (B @ cx.T).T                                    # (s, N)
+        xs = (_bernstein5(u) @ cx.T).T                       # (s, N)
         su = np.arange(len(cx))[:, None] + u[None, :]
         keep = np.ones_like(xs, dtype=bool)
         keep[:-1, -1] = False                                # drop the duplicate joint sample
+        mx, my = cx @ _BERNSTEIN_TO_MONOMIAL, cy @ _BERNSTEIN_TO_MONOMIAL     # (s, 6): Σ_k m_k u^k
+        k = np.arange(1, 6)
+        dmx, dmy = mx[:, 1:] * k, my[:, 1:] * k
         object.__setattr__(self, "control_x", cx)
         object.__setattr__(self, "control_y", cy)
         object.__setattr__(self, "_starts", _readonly(cx[:, 0]))
         object.__setattr__(self, "_seed_x", _readonly(xs[keep]))
         object.__setattr__(self, "_seed_su", _readonly(su[keep]))
-        object.__setattr__(self, "_dcx", _readonly(5.0 * np.diff(cx, axis=1)))
-        object.__setattr__(self, "_dcy", _readonly(5.0 * np.diff(cy, axis=1)))
+        for name, v in (("_mx", mx), ("_my", my), ("_dmx", dmx), ("_dmy", dmy)):
+            object.__setattr__(self, name, tuple(_readonly(col) for col in v.T))
+        (xlo, xhi), empty = self.x_range, _readonly(np.zeros(0))
+        ends = _readonly([xlo, xhi, self.y0, self.y1, self.dydx0, self.dydx1])
+        object.__setattr__(self, "_kernel", (BEZIER, self._starts, empty, _readonly(np.hstack([mx, dmx])),
+                                             _readonly(np.hstack([my, dmy])), self._seed_x, self._seed_su, ends))
+
+    @property
+    def kernel_data(self) -> tuple:
+        return self._kernel
 
     @property
     def x_range(self) -> tuple[float, float]:
@@ -437,28 +461,39 @@ class BezierCurve(Curve):
 
     def evaluate(self, x) -> tuple[np.ndarray, np.ndarray]:
         x = _as_float_array(x)
+        shape = x.shape
+        x = x.ravel()
         xlo, xhi = self.x_range
-        y = np.where(x < xlo, self.y0 + self.dydx0 * (x - xlo), self.y1 + self.dydx1 * (x - xhi))
-        dy = np.where(x < xlo, self.dydx0, self.dydx1)
-        inside = (x >= xlo) & (x <= xhi)
-        if not np.any(inside):
-            return y, dy
-        xi = x[inside]
-        seg = np.clip(np.searchsorted(self._starts, xi, side="right") - 1, 0, len(self._starts) - 1)
-        su = np.interp(xi, self._seed_x, self._seed_su)
-        u = np.clip(su - seg, 0.0, 1.0)
-        cx, cy, dcx, dcy = self.control_x[seg], self.control_y[seg], self._dcx[seg], self._dcy[seg]
-        tol = 100.0 * np.finfo(float).eps * np.maximum(1.0, np.abs(xi))
-        for _ in range(_BEZIER_MAX_NEWTON):
-            f = np.einsum("ij,ij->i", _bernstein5(u), cx) - xi
-            if np.all(np.abs(f) <= tol):
-                break
-            dxdu = np.einsum("ij,ij->i", _bernstein4(u), dcx)
-            u = np.clip(u - f / dxdu, 0.0, 1.0)
-        y[inside] = np.einsum("ij,ij->i", _bernstein5(u), cy)
-        b4 = _bernstein4(u)
-        dy[inside] = np.einsum("ij,ij->i", b4, dcy) / np.einsum("ij,ij->i", b4, dcx)
-        return y, dy
+        below = x < xlo
+        y = np.where(below, self.y0 + self.dydx0 * (x - xlo), self.y1 + self.dydx1 * (x - xhi))
+        dy = np.where(below, self.dydx0, self.dydx1)
+        inside = ~below & (x <= xhi)
+        idx = np.flatnonzero(inside)
+        if idx.size:
+            xi = x.take(idx)
+            seg = (self._starts.searchsorted(xi, "right") - 1).clip(0, len(self._starts) - 1)
+            u = (np.interp(xi, self._seed_x, self._seed_su) - seg).clip(0.0, 1.0)
+            mx = [c.take(seg) for c in self._mx]
+            dmx = [c.take(seg) for c in self._dmx]
+            tol = 100.0 * np.finfo(float).eps * np.maximum(1.0, np.abs(xi))
+            for _ in range(_BEZIER_MAX_NEWTON):
+                f = _horner(mx, u) - xi
+                if np.all(np.abs(f) <= tol):
+                    break
+                u = (u - f / _horner(dmx, u)).clip(0.0, 1.0)
+            my = [c.take(seg) for c in self._my]
+            dmy = [c.take(seg) for c in self._dmy]
+            y[idx] = _horner(my, u)
+            dy[idx] = _horner(dmy, u) / _horner(dmx, u)
+        return y.reshape(shape), dy.reshape(shape)
+
+
+def _horner(coeffs: list, u: np.ndarray) -> np.ndarray:
+    """Σ_k coeffs[k] u^k."""
+    r = coeffs[-1]
+    for c in coeffs[-2::-1]:
+        r = c + u * r
+    return r
 
 
 def _bezier_curve(name: str, corners: list[np.ndarray], y0: float, y1: float, dydx0: float,
