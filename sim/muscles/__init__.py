@@ -1,0 +1,1 @@
+"""Muscles: Millard2012 force law, musculotendon paths and wrapping."""
