@@ -57,7 +57,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import solve_banded
+from scipy.linalg import LinAlgError, solve_banded, solveh_banded
 
 from sim.bodies.multibody import Kinematics
 from sim.muscles.paths import PathGeometry, PathSet, straight_geometry
@@ -109,10 +109,13 @@ def _nearest_ellipsoid(y: np.ndarray, e: np.ndarray, iterations: int = 60) -> np
     return e2 * y / (t[:, None] + e2)
 
 
-def surface_query(kind: np.ndarray, axes: np.ndarray, x: np.ndarray, normal_derivative: bool = True):
+def surface_query(kind: np.ndarray, axes: np.ndarray, x: np.ndarray, normal_derivative: bool = True,
+                  inside_only: bool = False):
     """Signed distance d (N,), outward normal n (N,3) and ∂n/∂x (N,3,3) of local points x (N,3).
 
-    ``kind``: 0 cylinder (axis z, radius axes[:,0]), 1 ellipsoid (semi-axes ``axes``)."""
+    ``kind``: 0 cylinder (axis z, radius axes[:,0]), 1 ellipsoid (semi-axes ``axes``). ``inside_only``:
+    the distance is computed only for points inside (the only ones that get a contact force); the others
+    are reported as OUTSIDE."""
     N = len(x)
     d = np.full(N, OUTSIDE)
     n = np.zeros((N, 3))
@@ -120,46 +123,41 @@ def surface_query(kind: np.ndarray, axes: np.ndarray, x: np.ndarray, normal_deri
     dn = np.zeros((N, 3, 3))
     cyl = kind == 0
     if np.any(cyl):
-        xc = x[cyl]
-        r = axes[cyl, 0]
-        rho = np.hypot(xc[:, 0], xc[:, 1])
-        near = rho < 1.5 * r
-        nc = np.zeros((len(xc), 3))
+        ic = np.nonzero(cyl)[0]
+        r = axes[ic, 0]
+        rho = np.hypot(x[ic, 0], x[ic, 1])
+        near = rho < (r if inside_only else 1.5 * r)
+        ic, r, rho = ic[near], r[near], rho[near]
+        nc = np.zeros((len(ic), 3))
         nc[:, 0] = 1.0
         ok = rho > 0
-        nc[ok, :2] = xc[ok, :2] / rho[ok, None]
-        dc = np.where(near, rho - r, OUTSIDE)
-        dnc = np.zeros((len(xc), 3, 3))
+        nc[ok, :2] = x[ic[ok], :2] / rho[ok, None]
+        d[ic], n[ic] = rho - r, nc
         if normal_derivative:
             Pz = np.diag([1.0, 1.0, 0.0])
             dnc = (Pz[None] - nc[:, :, None] * nc[:, None, :]) / np.where(ok, rho, 1.0)[:, None, None]
-            dnc[~(ok & near)] = 0.0
-        d[cyl], n[cyl], dn[cyl] = dc, nc, dnc
+            dnc[~ok] = 0.0
+            dn[ic] = dnc
     ell = kind == 1
     if np.any(ell):
-        xe = x[ell]
-        e = axes[ell]
-        phi = np.sum((xe / e) ** 2, axis=1)
-        near = phi < 2.0
-        de = np.full(len(xe), OUTSIDE)
-        ne = np.zeros((len(xe), 3))
-        ne[:, 0] = 1.0
-        dne = np.zeros((len(xe), 3, 3))
-        if np.any(near):
-            y = xe[near]
-            en = e[near]
+        ie = np.nonzero(ell)[0]
+        phi = np.sum((x[ie] / axes[ie]) ** 2, axis=1)
+        near = phi < (1.0 if inside_only else 2.0)
+        ie, phi = ie[near], phi[near]
+        if len(ie):
+            y = x[ie]
+            en = axes[ie]
             xs = _nearest_ellipsoid(y, en)
             g = xs / en ** 2
             gn = np.linalg.norm(g, axis=1)
             nn = g / gn[:, None]
             dist = np.linalg.norm(y - xs, axis=1)
-            dd = np.where(phi[near] < 1.0, -dist, dist)
-            de[near], ne[near] = dd, nn
+            dd = np.where(phi < 1.0, -dist, dist)
+            d[ie], n[ie] = dd, nn
             if normal_derivative:
                 P = np.eye(3)[None] - nn[:, :, None] * nn[:, None, :]
-                W = np.einsum("nij,nj,njk->nik", P, 1.0 / en ** 2, P) / gn[:, None, None]
-                dne[near] = W @ np.linalg.inv(np.eye(3)[None] + dd[:, None, None] * W)
-        d[ell], n[ell], dn[ell] = de, ne, dne
+                Wm = np.einsum("nij,nj,njk->nik", P, 1.0 / en ** 2, P) / gn[:, None, None]
+                dn[ie] = Wm @ np.linalg.inv(np.eye(3)[None] + dd[:, None, None] * Wm)
     return d, n, dn
 
 
@@ -253,7 +251,7 @@ class _Strand:
         xl = np.einsum("nji,nj->ni", R, x[self.q_knot] - self.p_WO[o])
         dq = np.full(len(o), OUTSIDE)
         near = np.ones(len(o), bool)
-        dd, nl, dnl = surface_query(self.kind[o][near], self.axes[o][near], xl[near])
+        dd, nl, dnl = surface_query(self.kind[o][near], self.axes[o][near], xl[near], inside_only=True)
         dq[near] = dd
         pen = dq < 0
         if not np.any(pen):
@@ -311,7 +309,10 @@ class _Strand:
             ab[0, cols_up] = -self.Kw
             cols_lo = 3 * np.nonzero(up)[0] + a
             ab[6, cols_lo] = -self.Kw
-        return solve_banded((3, 3), ab, f.reshape(-1), check_finite=False).reshape(K, 3)
+        try:                                            # symmetric positive definite: banded Cholesky
+            return solveh_banded(ab[:4], f.reshape(-1), check_finite=False).reshape(K, 3)
+        except LinAlgError:
+            return solve_banded((3, 3), ab, f.reshape(-1), check_finite=False).reshape(K, 3)
 
 
 def _segment_ends(paths: PathSet, kin: Kinematics):
