@@ -146,6 +146,7 @@ class WrapSettings:
     convergence_tol: float = 1e-5
     max_wrap_displacement_m: float | None = None
     initial_iterations: int = 100          # MultiPointSpring.preadvance at t = 0
+    stiffness_margin_m: float = 1e-5       # free knots this close to a surface keep the contact stiffness
     line_search: bool = False              # ArtiSynth default true; see sim.muscles.wrapping (module doc)
 
     @property

@@ -22,7 +22,10 @@ and 100 at the first solve (``MultiPointSpring`` defaults, ``preadvance``).
 ArtiSynth's line search is implemented but **off by default** (``WrapSettings.line_search``): measured on
 a cylinder wrap of 185 knots it stalled the contact-set changes (not converged after 100 iterations), while
 the plain damped Newton iteration with the step limit converged in 17 iterations to 7 µm of the helical
-geodesic. Not reproduced: ArtiSynth's separation control (``applySeparationControl``, a look-ahead that rescales a
+geodesic. Free knots within ``WrapSettings.stiffness_margin_m`` (10 µm) of a surface keep the normal
+contact stiffness K_c n nᵀ in the Newton matrix (they get no force): this changes only the iteration, not
+its fixed point, and stops the lift-off / fall-through oscillation of whole contact runs after a warm start
+that ArtiSynth's separation control addresses. Not reproduced: ArtiSynth's separation control (``applySeparationControl``, a look-ahead that rescales a
 step that would break a whole contact group) and its oscillation bookkeeping; the line search and the step
 limit are applied per wrapped segment.
 
@@ -110,12 +113,12 @@ def _nearest_ellipsoid(y: np.ndarray, e: np.ndarray, iterations: int = 60) -> np
 
 
 def surface_query(kind: np.ndarray, axes: np.ndarray, x: np.ndarray, normal_derivative: bool = True,
-                  inside_only: bool = False):
+                  margin: float | None = None):
     """Signed distance d (N,), outward normal n (N,3) and ∂n/∂x (N,3,3) of local points x (N,3).
 
-    ``kind``: 0 cylinder (axis z, radius axes[:,0]), 1 ellipsoid (semi-axes ``axes``). ``inside_only``:
-    the distance is computed only for points inside (the only ones that get a contact force); the others
-    are reported as OUTSIDE."""
+    ``kind``: 0 cylinder (axis z, radius axes[:,0]), 1 ellipsoid (semi-axes ``axes``). ``margin``: the
+    distance is computed only for points inside or within ``margin`` of the surface; the others are
+    reported as OUTSIDE (default: ArtiSynth's 1.5 r and x²/a²+y²/b²+z²/c² < 2)."""
     N = len(x)
     d = np.full(N, OUTSIDE)
     n = np.zeros((N, 3))
@@ -126,7 +129,7 @@ def surface_query(kind: np.ndarray, axes: np.ndarray, x: np.ndarray, normal_deri
         ic = np.nonzero(cyl)[0]
         r = axes[ic, 0]
         rho = np.hypot(x[ic, 0], x[ic, 1])
-        near = rho < (r if inside_only else 1.5 * r)
+        near = rho < (1.5 * r if margin is None else r + margin)
         ic, r, rho = ic[near], r[near], rho[near]
         nc = np.zeros((len(ic), 3))
         nc[:, 0] = 1.0
@@ -142,7 +145,8 @@ def surface_query(kind: np.ndarray, axes: np.ndarray, x: np.ndarray, normal_deri
     if np.any(ell):
         ie = np.nonzero(ell)[0]
         phi = np.sum((x[ie] / axes[ie]) ** 2, axis=1)
-        near = phi < (1.0 if inside_only else 2.0)
+        lim = 2.0 if margin is None else (1.0 + margin / axes[ie].min(axis=1)) ** 2
+        near = phi < lim
         ie, phi = ie[near], phi[near]
         if len(ie):
             y = x[ie]
@@ -236,9 +240,11 @@ class _Strand:
         self.Kw, self.Kc = s.wrap_stiffness, s.contact_stiffness
         self.damp = s.damping / paths.wseg_knots.astype(float) ** 2      # D / m²
         self.maxd = paths.max_wrap_displacement_m
+        self.margin = s.stiffness_margin_m
 
     def contacts(self, x: np.ndarray):
-        """Deepest penetrated obstacle per knot: (obstacle or −1, d, n (world), ∂n/∂x (world))."""
+        """Deepest obstacle per knot within the stiffness margin: (obstacle or −1, d, n (world), ∂n/∂x
+        (world)); a knot is in contact (gets a force) if c >= 0 and d < 0."""
         K = self.K
         c = -np.ones(K, np.int64)
         d = np.zeros(K)
@@ -251,9 +257,9 @@ class _Strand:
         xl = np.einsum("nji,nj->ni", R, x[self.q_knot] - self.p_WO[o])
         dq = np.full(len(o), OUTSIDE)
         near = np.ones(len(o), bool)
-        dd, nl, dnl = surface_query(self.kind[o][near], self.axes[o][near], xl[near], inside_only=True)
+        dd, nl, dnl = surface_query(self.kind[o][near], self.axes[o][near], xl[near], margin=self.margin)
         dq[near] = dd
-        pen = dq < 0
+        pen = dq < self.margin
         if not np.any(pen):
             return c, d, n, dn
         qi = np.nonzero(pen)[0]
@@ -274,7 +280,7 @@ class _Strand:
     def forces(self, x, xs, xe, c, d, n):
         X = self.ext(x, xs, xe)
         f = self.Kw * (X[self.next] - 2.0 * x + X[self.prev])
-        inc = c >= 0
+        inc = (c >= 0) & (d < 0)
         f[inc] -= self.Kc * d[inc, None] * n[inc]
         return f
 
@@ -284,7 +290,7 @@ class _Strand:
         E = np.bincount(self.kseg, e, minlength=self.W)
         # first link start -> knot 0
         E += 0.5 * self.Kw * np.sum((x[self.paths.knot_offset[:-1]] - xs) ** 2, axis=1)
-        inc = c >= 0
+        inc = (c >= 0) & (d < 0)
         E += np.bincount(self.kseg[inc], 0.5 * self.Kc * d[inc] ** 2, minlength=self.W)
         return E
 
@@ -298,7 +304,7 @@ class _Strand:
         I = np.eye(3)[None]
         B = (2.0 * self.Kw + self.damp[self.kseg])[:, None, None] * I
         inc = c >= 0
-        B[inc] += self.Kc * (n[inc, :, None] * n[inc, None, :] + d[inc, None, None] * dn[inc])
+        B[inc] += self.Kc * (n[inc, :, None] * n[inc, None, :] + np.minimum(d[inc], 0.0)[:, None, None] * dn[inc])
         ab = np.zeros((7, 3 * K))
         for a in range(3):
             for b in range(3):
@@ -335,9 +341,9 @@ def _initial_knots(st: _Strand, xs, xe) -> np.ndarray:
     c, d, n, _ = st.contacts(x)
     for w in range(st.W):
         a, b = paths.knot_offset[w], paths.knot_offset[w + 1]
-        if not np.any(c[a:b] >= 0):
+        if not np.any((c[a:b] >= 0) & (d[a:b] < 0)):
             continue
-        k = a + int(np.argmin(np.where(c[a:b] >= 0, d[a:b], np.inf)))
+        k = a + int(np.argmin(np.where((c[a:b] >= 0) & (d[a:b] < 0), d[a:b], np.inf)))
         px = x[k] - d[k] * n[k]
         P = np.array([xs[w], px, xe[w]])
         seg = np.linalg.norm(np.diff(P, axis=0), axis=1)
@@ -417,7 +423,7 @@ def solve_wrapping(paths: PathSet, kin: Kinematics, previous: WrapState | None =
         dx += lam[ks, None] * f
         E0 = st.energy(x, xs, xe, c, d)
         dE0 = -np.bincount(ks, np.sum(f * dx, axis=1), minlength=W)
-        x0, c0 = x, c
+        x0, c0, d0 = x, c, d
 
         def trial(s):
             xt = x0 + s[ks, None] * dx
@@ -427,7 +433,7 @@ def solve_wrapping(paths: PathSet, kin: Kinematics, previous: WrapState | None =
 
         s = np.ones(W)
         xt, ct, dt, nt, dnt, ft, E1, dE1 = trial(s)
-        changed = np.bincount(ks, (ct != c0).astype(float), minlength=W) > 0
+        changed = np.bincount(ks, (np.where(dt < 0, ct, -1) != np.where(d0 < 0, c0, -1)).astype(float), minlength=W) > 0
         Lseg = st.length(xt, xs, xe)
         fnorm = np.sqrt(np.bincount(ks, np.sum(ft * ft, axis=1), minlength=W))
         conv_now = active & ~changed & (fnorm < tol_fac * Lseg)
@@ -465,6 +471,7 @@ def solve_wrapping(paths: PathSet, kin: Kinematics, previous: WrapState | None =
     L = st.length(x, xs, xe)
     # saved obstacle-body coordinates of the contacting knots
     knot_local = np.zeros((K, 3))
+    c = np.where(d < 0, c, -1)
     inc = c >= 0
     if np.any(inc):
         b = paths.obs_body[c[inc]]
