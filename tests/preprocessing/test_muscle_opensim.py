@@ -13,6 +13,13 @@ opensim = pytest.importorskip("opensim", reason="optional OpenSim Python package
 sys.path.insert(0, str(Path(__file__).parent))
 from test_muscle_outputs import model  # noqa: E402,F401  (the exported model, built once per module)
 
+import pandas as pd  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).parents[1] / "sim"))
+from _paths_helpers import neutral, table_multibody  # noqa: E402
+from sim.muscles.paths import build_path_set, evaluate_paths, obstacles_from_table  # noqa: E402
+from sim.muscles.wrapping import path_geometry, solve_wrapping  # noqa: E402
+
 pytestmark = pytest.mark.opensim
 
 
@@ -38,3 +45,33 @@ def test_opensim_lengths(model):
           f"{np.abs(straight).max():.2e} m; {len(vals)} wrapped: diff min {vals.min() * 1e3:.2f} mm, "
           f"median {np.median(vals) * 1e3:.2f} mm, max {vals.max() * 1e3:.2f} mm "
           f"({max(wrapped, key=wrapped.get)})")
+
+
+def test_opensim_wrapped_lengths_vs_knot_strand(model, data_dir):
+    """Neutral-pose lengths of the project's knot-strand wrapping (sim.muscles) vs OpenSim's WrapCylinder /
+    WrapEllipsoid on the exported model. Unwrapped paths agree to rounding; wrapped ones are reported per
+    group (OpenSim does not wrap a segment whose end point lies inside the obstacle, the strand does)."""
+    full, _, folder = model
+    table = pd.read_csv(folder / "muscle_table.csv", keep_default_na=False, na_values=[""])
+    mb = table_multibody(table)
+    ps = build_path_set(table, mb, obstacles_from_table(pd.read_csv(data_dir / "auxiliary_bodies.csv"), mb))
+    kin = neutral(mb)
+    ws = solve_wrapping(ps, kin, None)
+    ours = evaluate_paths(path_geometry(ps, ws), mb, kin).lengths
+    osim = opensim.Model(str(folder / "lss_muscles.osim"))
+    state = osim.initSystem()
+    ms = osim.getMuscles()
+    os_len = {ms.get(i).getName(): ms.get(i).getLength(state) for i in range(ms.getSize())}
+    wrapped = {ps.names[ps.seg_muscle[s]] for s in ps.wseg_segment}
+    diff = np.array([ours[ps.index(n)] - os_len[n] for n in ps.names])
+    unw = np.array([n not in wrapped for n in ps.names])
+    assert np.abs(diff[unw]).max() <= 1e-4
+    groups = {}
+    for n, d in zip(ps.names, diff):
+        if n in wrapped:
+            groups.setdefault(full[n].group, []).append(d)
+    lines = [f"{g}: n={len(v)} median {np.median(np.abs(v)) * 1e3:.3f} mm, max {np.abs(v).max() * 1e3:.3f} mm"
+             for g, v in sorted(groups.items())]
+    print("\nknot strand - OpenSim, wrapped fascicles:\n  " + "\n  ".join(lines) +
+          f"\nunwrapped: max |diff| {np.abs(diff[unw]).max():.1e} m")
+    assert np.median(np.abs(diff[~unw])) <= 1e-3
