@@ -20,6 +20,8 @@ passive:
   max_iterations: 25
   min_step: 0.03125                     # give up (converged = false) below this load increment
   refactor_ratio: 0.2                   # modified Newton: refactorise if the residual falls by less
+  refactor_rule: projected              # ... | also keep factors at a projected rate within budget and cost
+  refactor_cost: 6.0                    # a refactorisation ~ this many residual-only iterations
   factorisation: cholmod                # K_ff back end: cholmod | superlu
   kernels: compiled                     # element kernels: compiled (numba) | numpy (reference)
   contact_stiffness_Pa_per_m: 1.0e+11   # facet penalty per area

@@ -1,15 +1,20 @@
 """Performance figures of the passive L1–S1 model: ``python -m sim.benchmarks.passive [--out JSON]`` (``make bench``).
 
-Today's path (numpy element kernels, SciPy SuperLU) and the new path (numba-compiled kernels on a
-fixed tangent pattern, CHOLMOD with the symbolic analysis kept per block) are measured in the same
-run, each in its own forked process (so the peak memory is per path): one residual-only assembly,
-one residual + tangent assembly, one factorisation of all blocks with the condensation (the first,
+Today's path (the behaviour before the modified-Newton rule "projected" and the implicit-step
+predictor: refactorise whenever the residual falls by less than ``refactor_ratio``, implicit steps
+start at x_n) and the new path (the defaults), both with the compiled kernels and CHOLMOD, are
+measured in the same run, each in its own forked process (so the peak memory is per path);
+``--reference`` adds the numpy-kernel / SuperLU path. Figures: one residual-only assembly, one
+residual + tangent assembly, one factorisation of all blocks with the condensation (the first,
 with CHOLMOD's symbolic analyses, separately), one condensed solve, a complete 7.5 N m flexion +
-500 N follower-load static solve from the reference state (time, iterations, RSS growth) and
-implicit backward-Euler steps (first step, and steps reusing factors). "Where the time goes": the
-workspace's phase timers (residual, tangent, factorisation, solve, other) per static solve and per
-implicit step. The targets table gives today / new / ratio / target per figure. The machine's
-load average (before and after) is recorded with the figures; nothing here is a timed assertion.
+500 N follower-load static solve from the reference state (time, iterations, factorisations, RSS
+growth, final configuration) and ``--steps`` implicit backward-Euler steps on a load ramp (first
+step; mean of the later steps that kept the factors; mean of all later steps, refactorisations
+amortised). "Where the time goes": the workspace's phase timers (residual, tangent, factorisation,
+solve, other) per static solve and per implicit step. The targets table gives today / new / ratio /
+target per figure, ``agreement`` the largest configuration difference of the new path from today's.
+The machine's load average (before and after) is recorded with the figures; nothing here is a
+timed assertion.
 """
 from __future__ import annotations
 
@@ -64,14 +69,20 @@ def _t(f, *a, repeat=1, **k):
     return best, out
 
 
-#: the two paths compared in one run: today's reference (numpy kernels, SuperLU) and the new one
-PATHS = {"today": ("numpy", "superlu"), "new": ("compiled", "cholmod")}
+#: the paths compared in one run: name -> (element kernels, factorisation, SolverOptions overrides).
+#: "today": the behaviour before the modified-Newton rule and the step predictor (refactorise whenever
+#: the residual falls by less than refactor_ratio; implicit steps start at x_n); "new": the defaults;
+#: "reference" (``--reference``): the numpy kernels with SciPy SuperLU and today's rule.
+PATHS = {"today": ("compiled", "cholmod", {"refactor_rule": "ratio", "step_predictor": False}),
+         "new": ("compiled", "cholmod", {})}
+REFERENCE_PATH = ("numpy", "superlu", {"refactor_rule": "ratio", "step_predictor": False})
 
 #: figure -> (key in the per-path results, target [s]) of the performance targets table
 TARGETS = {"residual only, full L1-S1 model": ("assembly_residual_only_s", 0.010),
            "residual + tangent": ("assembly_residual_tangent_s", 0.060),
            "factorisation (5 discs + condensation)": ("factorisation_s", 0.25),
            "implicit step, reused factors (passive)": ("implicit_step_reuse_mean_s", 0.05),
+           "implicit step, mean of all steps after the first": ("implicit_step_mean_s", 0.05),
            "static solve 7.5 N m + 500 N": ("static_solve_s", 8.0)}
 
 _PHASES = ("residual_s", "tangent_s", "factorisation_s", "solve_s")
@@ -90,9 +101,11 @@ def _phases(stats: dict, stats0: dict, total: float, n: int) -> dict:
 
 
 def path_figures(geometry: str, options: SpineOptions, kernels: str, factorisation: str, steps: int, h: float,
-                 moment_Nm: float, follower_N: float) -> dict:
-    """All figures of one path (element kernels, factorisation back end), in the calling process."""
-    out: dict = {"kernels": kernels, "factorisation": factorisation}
+                 moment_Nm: float, follower_N: float, overrides: dict | None = None) -> dict:
+    """All figures of one path (element kernels, factorisation back end, SolverOptions overrides),
+    in the calling process."""
+    overrides = dict(overrides or {})
+    out: dict = {"kernels": kernels, "factorisation": factorisation, "solver_overrides": overrides}
     t0 = time.perf_counter()
     data = load_passive_spine(geometry)
     out["load_data_s"] = time.perf_counter() - t0
@@ -104,9 +117,11 @@ def path_figures(geometry: str, options: SpineOptions, kernels: str, factorisati
     out["disc_elements"] = int(sum(b.solid.n_elements for b in model.blocks if b.kind == "disc"))
     out["facet_elements"] = int(sum(b.solid.n_elements for b in model.blocks if b.kind == "facet"))
     # 3 load steps: 22 factorisations for 7.5 N m flexion + 500 N FL from the reference (4: 27, 2: 54 with cut-backs)
-    opts = solver.SolverOptions(load_steps=3, factorisation=factorisation)
+    opts = solver.SolverOptions(load_steps=3, factorisation=factorisation, **overrides)
     t0 = time.perf_counter()
-    ref, rref = solver.reference_state(model, solver.new_workspace(model), opts)
+    # the reference state with the defaults, so that both paths start from the same state
+    ref, rref = solver.reference_state(model, solver.new_workspace(model),
+                                       solver.SolverOptions(load_steps=3, factorisation=factorisation))
     out["reference_solve_s"] = time.perf_counter() - t0
     out["reference_iterations"] = rref.iterations
     ws = solver.new_workspace(model)
@@ -124,19 +139,21 @@ def path_figures(geometry: str, options: SpineOptions, kernels: str, factorisati
     ws2 = solver.new_workspace(model)
     rss0 = _rss_MB()
     t0 = time.perf_counter()
-    _, r = solver.solve_static(model, ws2, ref, load, opts, lam_start=0.0, lam_end=1.0)
+    st2, r = solver.solve_static(model, ws2, ref, load, opts, lam_start=0.0, lam_end=1.0)
     out["static_solve_s"] = time.perf_counter() - t0
     out["static_rss_increase_MB"] = _rss_MB() - rss0
     out["static_converged"] = r.converged
     out["static_load_steps"] = r.steps
     out["static_iterations"] = r.iterations
     out["static_residual_histories"] = [x["history"] for x in r.history]
+    out["static_factorisations"] = ws2.stats["factorisations"]
+    out["static_final_q"] = [float(v) for v in st2.q]         # the paths agree to the solver tolerance
     out["static_where_the_time_goes"] = _phases(ws2.stats, {}, out["static_solve_s"], 1)
     # implicit steps: forward-dynamic use, the load ramped over 500 steps from the reference state at rest
     ws3 = solver.new_workspace(model)
     st3 = ref
     times, iters, refs = [], [], []
-    stats1, t_reuse = None, 0.0
+    stats1 = None
     for k in range(1, steps + 1):
         if k == 2:
             stats1 = dict(ws3.stats)
@@ -144,35 +161,40 @@ def path_figures(geometry: str, options: SpineOptions, kernels: str, factorisati
         times.append(info.seconds)
         iters.append(info.iterations)
         refs.append(info.refactorisations)
-        if k >= 2:
-            t_reuse += info.seconds
+    later = np.array(times[1:])
+    reuse = later[np.array(refs[1:], int) == 0] if later.size else later
     out["implicit_step_h_s"] = h
     out["implicit_step_load_ramp"] = "lambda = k/500 (7.5 N m flexion + 500 N FL)"
     out["implicit_step_first_s"] = times[0]
-    out["implicit_step_reuse_mean_s"] = float(np.mean(times[1:])) if len(times) > 1 else float("nan")
+    # steps 2.. that kept the factors, and all steps 2.. (the refactorisations amortised)
+    out["implicit_step_reuse_mean_s"] = float(reuse.mean()) if reuse.size else float("nan")
+    out["implicit_step_mean_s"] = float(later.mean()) if later.size else float("nan")
     out["implicit_step_seconds"] = times
     out["implicit_step_iterations"] = iters
     out["implicit_step_refactorisations"] = refs
+    out["implicit_step_final_q"] = [float(v) for v in st3.q]
     if stats1 is not None:
-        out["implicit_step_where_the_time_goes"] = _phases(ws3.stats, stats1, t_reuse, steps - 1)
+        out["implicit_step_where_the_time_goes"] = _phases(ws3.stats, stats1, float(later.sum()), steps - 1)
     out["cholmod_reanalyses"] = int(sum(S.stats["reanalyses"] for w in (ws, ws2, ws3) for S in w.solvers.values()))
     out["cholmod_fallbacks"] = int(sum(S.stats["fallbacks"] for w in (ws, ws2, ws3) for S in w.solvers.values()))
     out["peak_rss_MB"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024   # whole process, incl. SDF grids
     return out
 
 
-def run(geometry: str | Path, options: SpineOptions = SpineOptions(), steps: int = 5, h: float = 0.01,
-        moment_Nm: float = 7.5, follower_N: float = 500.0, with_scaling: bool = False) -> dict:
+def run(geometry: str | Path, options: SpineOptions = SpineOptions(), steps: int = 12, h: float = 0.01,
+        moment_Nm: float = 7.5, follower_N: float = 500.0, with_scaling: bool = False,
+        with_reference: bool = False) -> dict:
     """Today's path and the new path measured in the same run, each in its own process so that the
     peak memory is per path; returns both, their ratios and the targets table. The processes are
     forked (not spawned: a spawned child would re-run the calling script, e.g. a Snakemake script,
     as its main module); the caller has loaded no data and the children build their own model."""
     out: dict = {"machine": {"cpus": os.cpu_count(), "load_average_1_5_15": list(os.getloadavg())}}
     ctx = multiprocessing.get_context("fork")
-    for name, (kernels, fac) in PATHS.items():
+    paths = dict(PATHS, **({"reference": REFERENCE_PATH} if with_reference else {}))
+    for name, (kernels, fac, over) in paths.items():
         with ProcessPoolExecutor(max_workers=1, mp_context=ctx) as ex:
             out[name] = ex.submit(path_figures, str(geometry), options, kernels, fac, steps, h, moment_Nm,
-                                  follower_N).result()
+                                  follower_N, over).result()
         log.info("%s path (%s kernels, %s): static solve %.1f s", name, kernels, fac, out[name]["static_solve_s"])
     out["machine"]["load_average_after"] = list(os.getloadavg())
     table = []
@@ -183,7 +205,10 @@ def run(geometry: str | Path, options: SpineOptions = SpineOptions(), steps: int
     out["targets"] = table
     out["where_the_time_goes"] = {p: {"static_solve": out[p]["static_where_the_time_goes"],
                                       "implicit_step": out[p].get("implicit_step_where_the_time_goes")}
-                                  for p in PATHS}
+                                  for p in paths}
+    # the new path's results against today's: max |Δq| of the static solve and of the last implicit step
+    out["agreement"] = {k: float(np.abs(np.subtract(out["new"][k], out["today"][k])).max())
+                        for k in ("static_final_q", "implicit_step_final_q")}
     if with_scaling:
         out["scaling"] = scaling()
     return out
@@ -213,13 +238,16 @@ def main(argv=None) -> int:
     p.add_argument("--geometry", default="resources/vhp_lss/geometry")
     p.add_argument("--sdf-cache", default="results/passive/sdf_grids",
                    help="directory of the signed-distance grids (rule passive_sdf_grids; built here if missing)")
-    p.add_argument("--steps", type=int, default=5, help="implicit steps timed")
+    p.add_argument("--steps", type=int, default=12, help="implicit steps timed")
+    p.add_argument("--reference", action="store_true",
+                   help="also measure the numpy-kernel / SuperLU reference path (slow: about 3x today's)")
     p.add_argument("--scaling", action="store_true", help="also time structured disc-like slabs of growing size")
     p.add_argument("--out", default="results/passive/benchmark.json", help="write the figures as JSON here")
     a = p.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
     Path(a.sdf_cache).mkdir(parents=True, exist_ok=True)
-    res = run(a.geometry, SpineOptions(sdf_cache_dir=a.sdf_cache), steps=a.steps, with_scaling=a.scaling)
+    res = run(a.geometry, SpineOptions(sdf_cache_dir=a.sdf_cache), steps=a.steps, with_scaling=a.scaling,
+              with_reference=a.reference)
     print(f"machine: {res['machine']}")
     print(f"{'figure':42s} {'today':>9s} {'new':>9s} {'ratio':>6s} {'target':>8s}")
     for r in res["targets"]:
@@ -232,7 +260,8 @@ def main(argv=None) -> int:
                 print(f"  {p_:6s} {unit:14s} " + "  ".join(f"{k[:-2]} {ph[k]:.3f}" for k in
                                                            ("residual_s", "tangent_s", "factorisation_s",
                                                             "solve_s", "other_s", "total_s")))
-    for p_ in PATHS:
+    print(f"agreement new vs today (max |dq|): {res['agreement']}")
+    for p_ in res["where_the_time_goes"]:
         print(f"  {p_:6s} peak RSS {res[p_]['peak_rss_MB']:.0f} MB")
     if a.out:
         write_json(a.out, res)

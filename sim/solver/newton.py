@@ -20,10 +20,14 @@ coordinates. The 6n × 6n rigid system A = Σ S + K_ext is solved densely, then 
 for rigid-only right-hand sides (R_f = 0), A⁻¹ B for many columns at once.
 
 **Reuse.** The factors (splu per block, Z, K_rf, and the LU of the rigid system) are kept in the
-workspace. A Newton iteration refactorises only if the previous iteration reduced the residual by
-less than the factor ``refactor_ratio`` (modified Newton), after a load-step cut-back, or when the
-first iteration of a load step / time step starts without factors; otherwise it reuses them and
-only assembles the residual.
+workspace. A Newton iteration refactorises (modified Newton, :func:`_refactorise`) only if the
+previous iteration contracted the residual too slowly (rule ``refactor_rule``: by less than
+``refactor_ratio``, or, "projected", by less than one half or at a rate that does not reach the
+tolerance within the iteration budget and the cost of a refactorisation), after a load-step
+cut-back, or when the first iteration of a load step / time step starts without factors; otherwise
+it reuses them and only assembles the residual. Implicit steps start from the constant-velocity
+predictor x_n + h v_n (``step_predictor``), which leaves a residual ~10x smaller than x_n on a
+load ramp (measured on L1–S1: 0.06–0.24 N instead of 1.2–1.8 N).
 """
 from __future__ import annotations
 
@@ -69,11 +73,15 @@ class StepFailed(ConvergenceError):
 
 
 #: options of SolverOptions that are keys of the ``passive:`` config section (schema defaults)
-CONFIG_KEYS = ("tol_force_N", "max_iterations", "load_steps", "min_step", "refactor_ratio", "factorisation")
+CONFIG_KEYS = ("tol_force_N", "max_iterations", "load_steps", "min_step", "refactor_ratio", "refactor_rule",
+               "refactor_cost", "factorisation")
 
 #: values of SolverOptions.factorisation: CHOLMOD supernodal Cholesky with the symbolic analysis kept
 #: per block in the workspace (sim.solver.sparse), or SciPy's SuperLU (stateless, the reference path)
 FACTORISATIONS = ("cholmod", "superlu")
+
+#: values of SolverOptions.refactor_rule (modified Newton), see :func:`_refactorise`
+REFACTOR_RULES = ("projected", "ratio")
 
 
 @dataclass(frozen=True)
@@ -86,6 +94,9 @@ class SolverOptions:
     load_steps: int = 2
     min_step: float = 1.0 / 256
     refactor_ratio: float = 0.2
+    refactor_rule: str = "projected"     # one of REFACTOR_RULES, see _refactorise
+    refactor_cost: float = 6.0           # a refactorisation costs about this many residual-only iterations
+    step_predictor: bool = True          # implicit steps start from x_n + h v_n (constant velocity)
     line_search: int = 6
     max_rotation_rad: float = 0.1
     max_translation_m: float = 1.0e-2
@@ -723,6 +734,32 @@ def _line_search(model, ws: Workspace, state: State, asm: Assembly, dr, du, load
     return None, 0.0, msg, state
 
 
+def _refactorise(opts: SolverOptions, ratio: float, norm: float, budget: int) -> bool:
+    """The modified-Newton rule: refactorise (fresh tangent) before the next iteration, given the
+    contraction ``ratio`` = |R_k|/|R_{k-1}| of the last iteration with the current factors, the
+    residual ``norm`` and the iterations left (``budget``, this one included).
+
+    * ``"ratio"``: whenever the residual fell by less than ``refactor_ratio``.
+    * ``"projected"``: as ``"ratio"``, but a ratio between ``refactor_ratio`` and 0.5 (the residual at
+      least halves) keeps the factors too if the linear rate projects convergence,
+      n = log(tol/|R|)/log(ratio) more iterations, within the budget and within ``refactor_cost``
+      iterations (what a tangent assembly + factorisation costs, in residual-only iterations).
+      ``refactor_ratio`` = 0 is full Newton under both rules.
+
+    The tolerance is unchanged: only which iterations use a fresh tangent differs.
+    """
+    if opts.refactor_rule not in REFACTOR_RULES:
+        raise ValueError(f"refactor_rule must be one of {REFACTOR_RULES}, got {opts.refactor_rule!r}")
+    if ratio <= opts.refactor_ratio:
+        return False
+    if opts.refactor_rule == "ratio" or opts.refactor_ratio <= 0:
+        return True
+    if ratio > 0.5:
+        return True
+    n = np.log(opts.tol_force_N / norm) / np.log(ratio)
+    return bool(n > min(budget, opts.refactor_cost))
+
+
 def newton(model, ws: Workspace, state: State, load: LoadCase, inputs: StepInputs, opts: SolverOptions,
            dyn=None, reuse: bool = False) -> tuple[State, NewtonInfo]:
     """(Modified) Newton iterations with a step limiter and a root-bracketing line search on the
@@ -743,7 +780,7 @@ def newton(model, ws: Workspace, state: State, load: LoadCase, inputs: StepInput
             if fac is not None:
                 ws.factors = fac
             return state, NewtonInfo(True, it - 1, hist, nref)
-        if fac is None or ratio > opts.refactor_ratio:
+        if fac is None or _refactorise(opts, ratio, norm, opts.max_iterations - it + 1):
             if asm.K_ext is None:                      # residual-only assembly: add the tangent
                 asm = assemble(model, ws, state, load, inputs, tangent=True, dyn=dyn)
             fac = factorise(model, ws, asm, opts.factorisation)
@@ -898,12 +935,32 @@ def implicit_step(model: SpineModel, ws: Workspace, state: State, load: LoadCase
     return new, info
 
 
+def _step_predictor(model: SpineModel, ws: Workspace, state: State, load: LoadCase, inputs: StepInputs,
+                    dyn: DynContext) -> State | None:
+    """Constant-velocity predictor of a backward-Euler step: x_n + h v_n (rigid bodies exactly on
+    SE(3), the inverse of the velocity definition V = log-difference / h; free nodes u_n + h u̇_n).
+    None at rest (the predictor is x_n itself)."""
+    if not (np.any(state.V) or any(np.any(v) for v in state.udot)):
+        return None
+    h = dyn.h
+    q = apply_increment(model.mb, dyn.kin_n, state.V, h) if state.V.size else state.q.copy()
+    return state.replace(q=q, u=tuple(u + h * v for u, v in zip(state.u, state.udot)),
+                         load_factor=float(inputs.load_factor), time=float(inputs.time))
+
+
 def _step(model, ws, state, load, inputs, opts, max_iterations, cutbacks):
     h = float(inputs.h)
     dyn = _dyn_context(model, ws, state, h, opts)
     o = dataclasses.replace(opts, max_iterations=max_iterations)
     end = StepInputs(load_factor=inputs.load_factor, time=state.time + h, h=h, excitations=inputs.excitations)
-    new, info = newton(model, ws, state, load, end, o, dyn=dyn, reuse=ws.factors is not None)
+    start = _step_predictor(model, ws, state, load, end, dyn) if opts.step_predictor else None
+    new, info = newton(model, ws, start or state, load, end, o, dyn=dyn, reuse=ws.factors is not None)
+    if not info.converged and start is not None:       # the plain start x_n, as without the predictor
+        new, info2 = newton(model, ws, state, load, end, o, dyn=dyn, reuse=ws.factors is not None)
+        info2.iterations += info.iterations
+        info2.refactorisations += info.refactorisations
+        info2.history = info.history + info2.history
+        info = info2
     if info.converged:
         return _advance(model, ws, state, new, dyn), StepInfo(True, info.iterations, info.history,
                                                                 info.refactorisations, 0.0)

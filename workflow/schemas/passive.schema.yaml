@@ -75,6 +75,19 @@ properties:
     maximum: 1
     default: 0.2
     description: modified Newton - refactorise when the residual drops by less than this factor
+  refactor_rule:
+    enum: [projected, ratio]
+    default: projected
+    description: >
+      modified-Newton rule (sim.solver.newton._refactorise): "ratio" refactorises whenever the residual
+      drops by less than refactor_ratio; "projected" also keeps the factors while the residual at least
+      halves and the linear rate reaches the tolerance within the remaining iterations and within
+      refactor_cost iterations
+  refactor_cost:
+    type: number
+    minimum: 0
+    default: 6.0
+    description: cost of a tangent assembly + factorisation in residual-only Newton iterations (rule "projected")
   factorisation:
     enum: [cholmod, superlu]
     default: cholmod
