@@ -86,6 +86,23 @@ spinebench:
   diagnosis_follower_N: [500.0, 1200.0] # follower load alone on L1-S1: posture, facet force per joint
   workers: 2
 
+
+active_model:
+  # Muscle-driven active model (Remus et al. 2023 Sect. 2.1-2.5; docs/active.md; schema
+  # workflow/schemas/active_model.schema.yaml). Passive parts and solver: the passive section.
+  include_ta: true                      # false: w/oTA (2 x 119 fascicles)
+  specific_tension_N_per_cm2: 100       # K of the run (the K calibration chooses it: 46, 73, 100)
+  curves: artisynth                     # Millard2012 curves: artisynth (cubic Hermite) | opensim (quintic Bezier)
+  force_velocity: true
+  fibre_damping: 0.0                    # ArtiSynth default (OpenSim 0.1)
+  resting_activation: 0.001             # resting tone 0.1 % (Remus et al. 2023 Sect. 2.9)
+  body_mass_kg: null                    # null: de Leva 1996 reference male 73.0 kg (VHP male mass not sourced)
+  ap_coefficients: table3               # Eq. 2 coefficients: table3 | fitted (abdominal stage)
+  cavity_diameter_m: null               # d_AC (not sourced); null: AP centre to L3 body centre
+  spring_placement: exact               # FrameSpring: exact | artisynth
+  wrap_iterations: 10                   # knot-strand iterations per step (ArtiSynth default)
+  forward: {duration_s: 1.0, h_s: 0.01, gravity_ramp_s: 0.1, excitation: 0.0}
+  moment_arm_poses_deg: [-10.0, -5.0, 0.0, 5.0, 10.0]
 report:
   title: "lss-hybrid validation report"
   output: reports/validation_report.pdf

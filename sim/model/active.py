@@ -28,17 +28,22 @@ dynamically active bodies calculate forces beyond their motion", Remus et al. 20
 from __future__ import annotations
 
 import dataclasses
+import io
+import json
 import logging
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from preprocessing.core.errors import LSSInputError
-from preprocessing.mocap.chain import APCoefficients
-from preprocessing.muscle_model.auxiliary_bodies import AuxiliaryBodySet
+from preprocessing.core.errors import LSSInputError, read_text
+from preprocessing.mocap.chain import TABLE3, APCoefficients
+from preprocessing.muscle_model.auxiliary_bodies import AuxiliaryBodySet, load_auxiliary_bodies
+from preprocessing.muscles.reference_skeleton import load_reference_bodies
+from preprocessing.passive.passive_model import load_passive_spine
 from sim.bodies.active_bodies import (ActiveBodyOptions, ActiveBodyTable, SegmentParameters, ThoraxGeometry,
-                                      build_active_table)
+                                      build_active_table, load_segment_parameters, thorax_geometry_from_files)
 from sim.bodies.multibody import build_multibody, kinematics, mass_properties
 from sim.forces.frame_spring import FrameSpring, abdominal_plate_material, frame_with_x_axis
 from sim.forces.iap import AbdominalCavity, IntraAbdominalPressure, diaphragm_centre
@@ -217,7 +222,8 @@ def build_active_model(data, spine_options: SpineOptions, muscle_table: pd.DataF
             "straight_length_m": dict(zip(paths.names, straight.tolist())),
             "wrapped_length_m": dict(zip(paths.names, wrapped.tolist())),
             "cavity": dataclasses.asdict(cavity), "h_AC_ref_m": float(np.linalg.norm(diaphragm - 0.5 * (ps + apex))),
-            "diaphragm_centre_m": diaphragm.tolist(), "pelvic_floor_m": (0.5 * (ps + apex)).tolist()}
+            "diaphragm_centre_m": diaphragm.tolist(), "pelvic_floor_m": (0.5 * (ps + apex)).tolist(),
+            "segment_gaps": list(segments.not_sourced())}
     return ActiveModel(spine, table, muscles, element, spring, iap, wrap0, geom0, options, info)
 
 
@@ -226,3 +232,106 @@ def update_wrapping(model: ActiveModel, kin, previous: WrapState | None) -> tupl
     warm-started from ``previous``; returns the new state and the frozen geometry of the next step."""
     ws = solve_wrapping(model.muscles.paths, kin, previous, model.options.wrap_iterations)
     return ws, path_geometry(model.muscles.paths, ws)
+
+
+# ------------------------------------------------------------------------------------------ from files
+@dataclass(frozen=True)
+class ActiveInputs:
+    """Files the active model is built from (pipeline outputs and project data)."""
+
+    passive_geometry: str          # verified VHP passive-model geometry folder (resources)
+    christophy_geometry: str       # verified Christophy 2012 geometry folder (resources)
+    muscle_table: str              # results/registration/muscle_table.csv
+    thorax_transform: str          # results/registration/thorax_substitute.json
+    landmarks: str                 # results/registration/landmarks_target.csv
+    auxiliary_bodies: str          # data/auxiliary_bodies.csv (Remus et al. 2023 Table 1)
+    segment_parameters: str        # data/segment_parameters.csv
+    reference_bodies: str          # data/christophy_reference_bodies.csv
+    ap_coefficients: str | None = None   # abdominal stage fit (JSON, key "p"), None: Table 3
+
+
+def options_from_config(cfg: dict, table_specific_tension_N_per_cm2: float) -> ActiveOptions:
+    """Options from the validated ``active_model`` section (every key present)."""
+    cavity = None if cfg["cavity_diameter_m"] is None else AbdominalCavity(d_AC_ref_m=float(cfg["cavity_diameter_m"]))
+    return ActiveOptions(include_ta=bool(cfg["include_ta"]),
+                         specific_tension_N_per_cm2=float(cfg["specific_tension_N_per_cm2"]),
+                         table_specific_tension_N_per_cm2=float(table_specific_tension_N_per_cm2),
+                         curves=str(cfg["curves"]), force_velocity=bool(cfg["force_velocity"]),
+                         fibre_damping=float(cfg["fibre_damping"]), resting_activation=float(cfg["resting_activation"]),
+                         body=ActiveBodyOptions(body_mass_kg=cfg["body_mass_kg"]), cavity=cavity,
+                         spring_placement=str(cfg["spring_placement"]), wrap_iterations=int(cfg["wrap_iterations"]))
+
+
+MUSCLE_NUMERIC = ("point_index", "x_m", "y_m", "z_m", "max_isometric_force_N", "optimal_fibre_length_m",
+                  "tendon_slack_length_m", "pennation_rad", "musculotendon_length_m")
+
+
+def _read_csv(path: str | Path, what: str, need: tuple[str, ...], numeric: tuple[str, ...], key: str) -> pd.DataFrame:
+    """A results/data CSV with the named columns; every numeric cell finite (else the file, line, row key
+    and column are named)."""
+    p = Path(path)
+    try:
+        df = pd.read_csv(io.StringIO(read_text(p)), keep_default_na=False, na_values=[""])
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
+        raise LSSInputError(p, f"cannot read the {what} ({exc})") from None
+    missing = [c for c in need if c not in df.columns]
+    if missing:
+        raise LSSInputError(p, f"column(s) {missing} missing", line=1, expected=", ".join(need))
+    for c in numeric:
+        v = pd.to_numeric(df[c], errors="coerce").to_numpy(float)
+        bad = np.flatnonzero(~np.isfinite(v))
+        if bad.size:
+            i = int(bad[0])
+            raise LSSInputError(p, f"{key} {df[key].iloc[i]}: {c} = {df[c].iloc[i]!r}", line=i + 2,
+                                location=f"column {c}", expected="a finite number")
+        df[c] = v
+    return df
+
+
+def read_muscle_rows(path: str | Path) -> pd.DataFrame:
+    """The registration stage's muscle table (one row per path point)."""
+    need = ("fascicle", "side", "group", "activation_group", "body", "is_via", "wrap_surfaces") + MUSCLE_NUMERIC
+    df = _read_csv(path, "muscle table", need, MUSCLE_NUMERIC, "fascicle")
+    dup = df.duplicated(["fascicle", "point_index"])
+    if dup.any():
+        i = int(np.flatnonzero(dup.to_numpy())[0])
+        raise LSSInputError(path, f"fascicle {df['fascicle'].iloc[i]}: point_index {int(df['point_index'].iloc[i])} "
+                                  "appears twice", line=i + 2, location="column point_index")
+    return df
+
+
+def read_landmarks(path: str | Path) -> dict:
+    """Target landmarks by code (``VB_c`` per bone as ``VB_c_<bone>``), world coordinates [m]."""
+    t = _read_csv(path, "landmark table", ("bone", "code", "x_m", "y_m", "z_m"), ("x_m", "y_m", "z_m"), "code")
+    out = {}
+    for code, bone, x, y, z in zip(t["code"], t["bone"], t["x_m"], t["y_m"], t["z_m"]):
+        out[f"{code}_{bone}" if code == "VB_c" else str(code)] = np.array([x, y, z], float)
+    return out
+
+
+def read_ap_coefficients(path: str | None) -> tuple[APCoefficients, str]:
+    if path is None:
+        return TABLE3, "Remus et al. 2023 Table 3"
+    p = Path(path)
+    try:
+        d = json.loads(read_text(p))
+        return APCoefficients(**{k: float(d["p"][k]) for k in APCoefficients.names()}), f"abdominal fit {p.name}"
+    except (KeyError, TypeError, ValueError) as exc:
+        raise LSSInputError(p, f"cannot read the Eq. 2 coefficients ({exc})", location="key p",
+                            expected=", ".join(APCoefficients.names())) from None
+
+
+def load_active_model(inputs: ActiveInputs, spine_options: SpineOptions, options: ActiveOptions) -> ActiveModel:
+    """Read the inputs (each checked by its reader) and build the model."""
+    data = load_passive_spine(inputs.passive_geometry)
+    rb = Path(inputs.passive_geometry) / "RB"
+    geom = thorax_geometry_from_files(inputs.christophy_geometry, load_reference_bodies(inputs.reference_bodies),
+                                      inputs.thorax_transform, rb / "Humerus_l.obj", rb / "Humerus_r.obj")
+    coeffs, coeff_source = read_ap_coefficients(inputs.ap_coefficients)
+    table = read_muscle_rows(inputs.muscle_table)
+    model = build_active_model(data, spine_options, table, pd.read_csv(inputs.auxiliary_bodies),
+                               load_auxiliary_bodies(inputs.auxiliary_bodies),
+                               load_segment_parameters(inputs.segment_parameters), geom, coeffs,
+                               read_landmarks(inputs.landmarks), options, source=str(inputs.muscle_table))
+    model.info["ap_coefficients"] = coeff_source
+    return model

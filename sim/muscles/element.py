@@ -15,7 +15,8 @@ Per fascicle i, in one residual evaluation:
 * tension F_i = Millard2012 rigid tendon (:func:`sim.muscles.millard.millard_force`), linear in a.
 
 Generalised force W = −J_lᵀ F (tension pulls the path points together). Tangent
-K = −∂W/∂δ = J_lᵀ diag(∂F/∂l) J_l + Σ_i F_i ∂²l_i/∂δ²; velocity term Cbb = −∂W/∂V =
+K = −∂W/∂δ = J_lᵀ diag(∂F/∂l) J_l + Σ_i F_i ∂²l_i/∂δ² + ½ [m_b]× on the rotation block of every body
+(m_b: the muscles' moment on body b about its origin; the skew part of the rotation update); velocity term Cbb = −∂W/∂V =
 J_lᵀ diag(∂F/∂l̇) J_l (the term (∂J_l/∂δ) V of l̇ is left out, as in ArtiSynth's
 MultiPointSpring Jacobian); excitation derivative ∂W/∂e = −J_lᵀ diag(∂F/∂a) S with S the
 fascicle → exciter map (zero where the activation is saturated at 1). The active force has no
@@ -27,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sim.bodies.multibody import skew
 from sim.forces.elements import Context, ElementResult
 from sim.muscles.millard import MillardParameters, MuscleForces, millard_force
 from sim.muscles.paths import PathGeometry, PathSet, evaluate_paths
@@ -128,6 +130,12 @@ class MuscleElement:
         if tangent:
             H = evaluate_paths(ctx.inputs.paths, ctx.mb, ctx.kin, tangent=True, weights=mf.F).H
             K = (J.T * mf.dF_dl) @ J + H
+            # H is the symmetric second derivative of the lengths; under the rotation update R <- exp(δθ) R the
+            # derivative of a body's moment m (about its origin) adds the antisymmetric ½ [m]× (−∂(a × f)/∂δθ =
+            # (f·a) I − a fᵀ, whose skew part is ½ [a × f]×)
+            Wm = W.reshape(-1, 6)[:, 3:]
+            for i in range(Wm.shape[0]):
+                K[6 * i + 3:6 * i + 6, 6 * i + 3:6 * i + 6] += 0.5 * skew(Wm[i])
             C = (J.T * mf.dF_dldot) @ J
         _, da = ms.activations(ctx.inputs.excitations)
         S = np.zeros((ms.n_muscles, ms.n_exciters))

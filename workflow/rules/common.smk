@@ -29,6 +29,7 @@ DATA = {
     "transversus": project_path("data/transversus_abdominis.csv"),
     "sarcomere": project_path("data/muscle_sarcomere_lengths.csv"),
     "body_masses": project_path("data/body_masses.csv"),
+    "segments": project_path("data/segment_parameters.csv"),
     "invivo": project_path("data/invivo_reference.csv"),
     "invivo_gaps": project_path("data/invivo_gaps.csv"),
 }
@@ -58,6 +59,7 @@ REPORT_STAGES = {
     "spinebench": ("spinebench",),
     "registration": ("registration",),
     "abdominal": ("abdominal",),
+    "active_model": ("active_model",),
 }
 
 

@@ -20,6 +20,7 @@ properties:
   muscle_model: {type: object, default: {}}
   abdominal: {type: object, default: {}}
   spinebench: {type: object, default: {}}
+  active_model: {type: object, default: {}}
   report:
     type: object
     additionalProperties: false
