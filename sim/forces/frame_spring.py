@@ -54,7 +54,11 @@ derivative of W (not symmetric: the reaction is not transmitted back). The callb
 derivative of its own, so its twist Jacobian is taken by central differences of the callback with
 step ``fd_step`` (1e-6 m for translations, 1e-6 rad for rotations: truncation O(h²) ≈ 1e-12,
 round-off ≈ 1e-10 relative); at a kink of the callback (flexion/extension switch of Eq. 2) it is
-the mean of the one-sided slopes. ``False`` treats the prescribed pose as given during the solve
+the mean of the one-sided slopes. Only the columns of the dof blocks the callback depends on are
+differenced (the carriers of the bodies the callback reads, recorded per call,
+:func:`prescribed_dependencies`: for the abdominal plate the block of L1, the thorax's carrier; the
+pelvis is fixed): 12 callback evaluations instead of 12 n,
+the same numbers (``coupling_columns="all"`` is the reference path). ``False`` treats the prescribed pose as given during the solve
 (as ArtiSynth does: a controller sets the kinematic body before each step).
 
 **Damping** is linear in the velocities and is returned by :meth:`FrameSpring.damping_matrix`
@@ -73,6 +77,9 @@ from sim.forces.elements import Context, ElementResult
 
 #: values of ``FrameSpring.placement``
 PLACEMENTS = ("exact", "artisynth")
+#: values of ``FrameSpring.coupling_columns``: difference the callback only in the dof blocks it depends
+#: on, or in every column (reference path; same numbers)
+COUPLING_COLUMNS = ("dependent", "all")
 
 #: Remus et al. 2023, Sect. 2.5: linear stiffness along F_AP [N/m] ("to limit the relative AP
 #: displacement to 1.5 cm at maximum tension of all abdominal muscles"), in the other two
@@ -135,11 +142,7 @@ def carrier_map(mb: Multibody, kin: Kinematics, body: int, x_W: np.ndarray) -> n
     return G
 
 
-def table_poses(mb: Multibody, kin: Kinematics, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Poses (R (nt,3,3), p (nt,3)) of all table bodies after the absolute increment δ, as
-    sim.bodies.multibody.kinematics builds them: carried bodies move rigidly with their carrier
-    (R ← exp(δθ) R, p ← p_c + δp + exp(δθ)(p − p_c)), fixed bodies stay, and the prescribed bodies
-    are re-evaluated in table order from identity/origin_ref."""
+def _moved_poses(mb: Multibody, kin: Kinematics, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     R = kin.R_WB.copy()
     p = kin.p_WB.copy()
     for b in range(mb.n_table):
@@ -153,40 +156,131 @@ def table_poses(mb: Multibody, kin: Kinematics, delta: np.ndarray) -> tuple[np.n
         E = pin.exp3(d[3:])
         R[b] = E @ kin.R_WB[b]
         p[b] = kin.p_WB[c] + d[:3] + E @ (kin.p_WB[b] - kin.p_WB[c])
+    return R, p
+
+
+def _evaluate_prescribed(mb: Multibody, R: np.ndarray, p: np.ndarray, upto: int) -> None:
+    """Prescribed bodies reset to identity/origin_ref, then re-evaluated in table order up to table index
+    ``upto`` (in place)."""
     pres = [b for b, body in enumerate(mb.bodies) if body.kind == "prescribed"]
     for b in pres:
         R[b] = np.eye(3)
         p[b] = mb.origin_ref[b]
     for b in pres:
+        if b > upto:
+            break
         Rb, pb = mb.bodies[b].pose(R, p)
         R[b], p[b] = np.asarray(Rb, float), np.asarray(pb, float)
+
+
+def table_poses(mb: Multibody, kin: Kinematics, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Poses (R (nt,3,3), p (nt,3)) of all table bodies after the absolute increment δ, as
+    sim.bodies.multibody.kinematics builds them: carried bodies move rigidly with their carrier
+    (R ← exp(δθ) R, p ← p_c + δp + exp(δθ)(p − p_c)), fixed bodies stay, and the prescribed bodies
+    are re-evaluated in table order from identity/origin_ref."""
+    R, p = _moved_poses(mb, kin, delta)
+    _evaluate_prescribed(mb, R, p, mb.n_table - 1)
     return R, p
 
 
-def prescribed_twist_jacobian(mb: Multibody, kin: Kinematics, body: int, step: float) -> np.ndarray:
+def prescribed_pose(mb: Multibody, kin: Kinematics, body: int, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Pose (R, p) of the prescribed ``body`` after the absolute increment δ, bitwise equal to
+    ``table_poses(mb, kin, delta)`` at ``body``: the prescribed bodies after it in table order are not
+    evaluated (its callback sees them at identity/origin_ref, as in :func:`table_poses`)."""
+    R, p = _moved_poses(mb, kin, delta)
+    _evaluate_prescribed(mb, R, p, body)
+    return R[body], p[body]
+
+
+class _ReadRecorder:
+    """Read-only view of a pose array (R_WB or p_WB) that records the table rows a pose callback reads
+    by indexing; any other use (array conversion, attributes, arithmetic) sets ``everything``."""
+
+    __slots__ = ("_a", "rows", "everything")
+
+    def __init__(self, a: np.ndarray):
+        self._a, self.rows, self.everything = a, set(), False
+
+    def __getitem__(self, key):
+        k0 = key[0] if isinstance(key, tuple) else key
+        self.rows.update(np.arange(len(self._a))[k0].ravel().tolist())
+        return np.array(self._a[key])
+
+    def __len__(self):
+        return len(self._a)
+
+    def __array__(self, dtype=None, copy=None):
+        self.everything = True
+        return np.array(self._a, dtype=dtype)
+
+    def __getattr__(self, name):
+        self.everything = True
+        return getattr(self._a, name)
+
+
+def prescribed_dependencies(mb: Multibody, kin: Kinematics, body: int) -> np.ndarray:
+    """Dof blocks (dynamic-body indices) the pose callback of the prescribed ``body`` depends on: the
+    carriers of the table rows it reads at the poses ``kin`` (recorded by indexing; a prescribed row
+    before it in table order contributes its own dependencies, one after it is a constant
+    identity/origin_ref, as in :func:`table_poses`). Exact for the difference columns: a callback gets
+    its inputs only through the recorded reads, so moving a dof block none of whose bodies it reads
+    leaves every read value, hence its output, unchanged (column block identically zero). A callback
+    that uses the arrays otherwise (or fails) depends on every dof block."""
+    R_rec, p_rec = _ReadRecorder(kin.R_WB), _ReadRecorder(kin.p_WB)
+    try:
+        mb.bodies[body].pose(R_rec, p_rec)
+        failed = False
+    except Exception:                       # noqa: BLE001 - unknown use of the inputs: depend on everything
+        failed = True
+    if failed or R_rec.everything or p_rec.everything:
+        return np.arange(mb.n_bodies, dtype=np.int64)
+    dep = set()
+    for r in sorted(R_rec.rows | p_rec.rows):
+        if mb.bodies[r].kind == "prescribed":
+            if r < body:
+                dep.update(prescribed_dependencies(mb, kin, r).tolist())
+        elif mb.dof_of_body[r] >= 0:
+            dep.add(int(mb.dof_of_body[r]))
+    return np.array(sorted(dep), dtype=np.int64)
+
+
+def prescribed_twist_jacobian(mb: Multibody, kin: Kinematics, body: int, step: float,
+                              all_columns: bool = False) -> np.ndarray:
     """(6, 6n) twist (δp_origin, δθ) of a prescribed body per absolute increment δ, by central
-    differences of its pose callback (:func:`table_poses`) with step ``step``."""
+    differences of its pose callback with step ``step``. Only the columns of the dof blocks the callback
+    depends on (:func:`prescribed_dependencies`) are differenced, with :func:`prescribed_pose` (the
+    others are exactly zero); ``all_columns=True`` is the reference path: every column, all prescribed
+    bodies re-evaluated (:func:`table_poses`). Both give the same numbers (bitwise)."""
     n6 = 6 * mb.n_bodies
     J = np.zeros((6, n6))
     R0 = kin.R_WB[body]
-    for j in range(n6):
+
+    def pose(d):
+        if all_columns:
+            R, p = table_poses(mb, kin, d)
+            return R[body], p[body]
+        return prescribed_pose(mb, kin, body, d)
+
+    cols = range(n6) if all_columns else [6 * i + k for i in prescribed_dependencies(mb, kin, body) for k in range(6)]
+    for j in cols:
         d = np.zeros(n6)
         d[j] = step
-        Rp, pp = table_poses(mb, kin, d)
-        Rm, pm = table_poses(mb, kin, -d)
-        J[:3, j] = (pp[body] - pm[body]) / (2 * step)
-        J[3:, j] = (pin.log3(Rp[body] @ R0.T) - pin.log3(Rm[body] @ R0.T)) / (2 * step)
+        Rp, pp = pose(d)
+        Rm, pm = pose(-d)
+        J[:3, j] = (pp - pm) / (2 * step)
+        J[3:, j] = (pin.log3(Rp @ R0.T) - pin.log3(Rm @ R0.T)) / (2 * step)
     return J
 
 
 def point_twist_jacobian(mb: Multibody, kin: Kinematics, body: int, x_W: np.ndarray, coupling: bool,
-                         step: float) -> np.ndarray:
+                         step: float, all_columns: bool = False) -> np.ndarray:
     """(6, 6n) twist of a point x_W of ``body`` per δ: the carrier map; for a prescribed body (if
-    ``coupling``) the callback's twist Jacobian moved from the body origin to x_W; else zero."""
+    ``coupling``) the callback's twist Jacobian (:func:`prescribed_twist_jacobian`) moved from the body
+    origin to x_W; else zero."""
     if mb.bodies[body].kind == "prescribed":
         if not coupling:
             return np.zeros((6, 6 * mb.n_bodies))
-        J = prescribed_twist_jacobian(mb, kin, body, step)
+        J = prescribed_twist_jacobian(mb, kin, body, step, all_columns)
         J[:3] -= skew(x_W - kin.p_WB[body]) @ J[3:]
         return J
     return carrier_map(mb, kin, body, x_W)
@@ -241,8 +335,12 @@ class FrameSpring:
     placement: str = "exact"
     prescribed_coupling: bool = True
     fd_step: float = 1e-6
+    coupling_columns: str = "dependent"
 
     def __post_init__(self):
+        if self.coupling_columns not in COUPLING_COLUMNS:
+            raise ValueError(f"FrameSpring {self.name}: coupling_columns {self.coupling_columns!r}, "
+                             f"expected one of {COUPLING_COLUMNS}")
         if self.placement not in PLACEMENTS:
             raise ValueError(f"FrameSpring {self.name}: placement {self.placement!r}, expected one of {PLACEMENTS}")
         n = np.asarray(self.normal_C, float)
@@ -288,8 +386,9 @@ class FrameSpring:
     def _twist_jacobians(self, ctx: Context, p_C: np.ndarray, p_D: np.ndarray):
         mb, kin = ctx.mb, ctx.kin
         a, b = mb.body_index(self.body_A), mb.body_index(self.body_B)
-        return (point_twist_jacobian(mb, kin, a, p_C, self.prescribed_coupling, self.fd_step),
-                point_twist_jacobian(mb, kin, b, p_D, self.prescribed_coupling, self.fd_step))
+        cc = self.coupling_columns == "all"
+        return (point_twist_jacobian(mb, kin, a, p_C, self.prescribed_coupling, self.fd_step, cc),
+                point_twist_jacobian(mb, kin, b, p_D, self.prescribed_coupling, self.fd_step, cc))
 
     # ---------------------------------------------------------------- element interface
     def evaluate(self, ctx: Context, tangent: bool = True) -> ElementResult:

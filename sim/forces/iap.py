@@ -165,9 +165,10 @@ class IntraAbdominalPressure:
         K = np.zeros((n6, n6)) if tangent else None
         dwD = dwP = None
         if tangent:
-            coupling, step = self.spring.prescribed_coupling, self.spring.fd_step
-            G_D = point_twist_jacobian(mb, kin, t, xD, coupling, step)
-            G_P = point_twist_jacobian(mb, kin, pl, xP, coupling, step)
+            sp = self.spring
+            cc = sp.coupling_columns == "all"
+            G_D = point_twist_jacobian(mb, kin, t, xD, sp.prescribed_coupling, sp.fd_step, cc)
+            G_P = point_twist_jacobian(mb, kin, pl, xP, sp.prescribed_coupling, sp.fd_step, cc)
             dh = (hv / h) @ (G_D[:3] - G_P[:3])
             dcomp = dF_AP if F_AP > 0 else np.zeros(n6)
             ds = dcomp / a - 0.5 * (s - cav.p_offset_Pa) / h * dh      # a ∝ √h

@@ -7,10 +7,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from sim.bodies.multibody import skew
-from sim.forces.frame_spring import (FrameSpring, RotAxisFrameMaterial, abdominal_plate_material,
-                                     frame_with_x_axis)
-from _iap_helpers import O_AP, fd_gradient, fd_tangent, moved, random_delta, reference, table  # tests/sim helper module
+from sim.bodies.multibody import Body, build_multibody, skew
+from sim.forces.frame_spring import (FrameSpring, RotAxisFrameMaterial, abdominal_plate_material, frame_with_x_axis,
+                                     prescribed_dependencies, prescribed_twist_jacobian)
+from _iap_helpers import O_AP, O_L1, O_PELVIS, fd_gradient, fd_tangent, moved, random_delta, reference, table  # tests/sim helper module
 
 N_IN = np.array([-1.0, 0.0, 0.2]) / np.linalg.norm([-1.0, 0.0, 0.2])   # inward plate normal (posterior, tilted)
 X_SPRING = O_AP + np.array([0.01, 0.005, -0.01])                      # spring frames, off the body origins
@@ -209,3 +209,71 @@ def test_bad_inputs():
     R = pin.exp3(np.array([0.0, 0.3, 0.0]))
     fs = FrameSpring.at_world_pose("r", mb, ref.kin, "AP", "AP_IAP", R, X_SPRING, abdominal_plate_material())
     assert np.allclose(fs.R_CA, R) and np.allclose(fs.p_CA, X_SPRING - O_AP)
+
+
+def _chain_table():
+    """Fixed pelvis, dynamic L1 and L2 (L2 carries a welded body W), P1 prescribed from W, P2 prescribed
+    from P1 (a prescribed body read by a later one), P3 reading L1 only through a comparison."""
+    def p1(R, p):
+        return pin.exp3(0.3 * pin.log3(R[3])), p[3] + np.array([0.1, 0.0, 0.0])
+
+    def p2(R, p):
+        return R[4] @ pin.exp3(np.array([0.0, 0.1, 0.0])), 2.0 * p[4]
+
+    def p3(R, p):                                      # as the lumbar-wrap branch switch on L1's rotation
+        return (np.eye(3), np.zeros(3)) if pin.log3(R[1])[1] > 0 else (np.eye(3), np.ones(3))
+    I = np.diag([0.1, 0.12, 0.05])
+    bodies = [Body("pelvis", "fixed", O_PELVIS),
+              Body("L1", "dynamic", O_L1, mass=2.0, inertia=0.01 * I),
+              Body("L2", "dynamic", O_L1 - 0.04, mass=2.0, inertia=0.01 * I),
+              Body("W", "welded", O_L1 + 0.05, parent="L2"),
+              Body("P1", "prescribed", O_AP, pose=p1),
+              Body("P2", "prescribed", O_AP, pose=p2),
+              Body("P3", "prescribed", O_AP, pose=p3)]
+    return build_multibody(bodies)
+
+
+def test_prescribed_dependencies():
+    """The dof blocks the callbacks read: the thorax's carrier L1 for the plate; through a welded body and
+    a prescribed body read by a later one; a read used only in a comparison still counts; a callback that
+    uses the whole pose array depends on every block."""
+    mb = table("prescribed")
+    ctx = moved(mb, reference(mb), random_delta(mb, np.random.default_rng(3)))
+    assert prescribed_dependencies(mb, ctx.kin, mb.body_index("AP")).tolist() == [mb.dof_of_body[mb.body_index("L1")]]
+    mb2 = _chain_table()
+    kin2 = moved(mb2, reference(mb2), random_delta(mb2, np.random.default_rng(4))).kin
+    l1, l2 = (int(mb2.dof_of_body[mb2.body_index(n)]) for n in ("L1", "L2"))
+    assert prescribed_dependencies(mb2, kin2, mb2.body_index("P1")).tolist() == [l2]
+    assert prescribed_dependencies(mb2, kin2, mb2.body_index("P2")).tolist() == [l2]
+    assert prescribed_dependencies(mb2, kin2, mb2.body_index("P3")).tolist() == [l1]
+    for b in ("P1", "P2"):
+        J = prescribed_twist_jacobian(mb2, kin2, mb2.body_index(b), 1e-6, all_columns=True)
+        assert np.abs(J[:, 6 * l2:6 * l2 + 6]).max() > 0.1 and np.all(J[:, 6 * l1:6 * l1 + 6] == 0)
+    whole = Body("X", "prescribed", O_AP, pose=lambda R, p: (np.eye(3), np.asarray(p).mean(axis=0)))
+    mb3 = build_multibody(list(mb2.bodies[:4]) + [whole])
+    kin3 = reference(mb3).kin
+    assert prescribed_dependencies(mb3, kin3, mb3.body_index("X")).tolist() == list(range(mb3.n_bodies))
+
+
+@pytest.mark.parametrize("placement", ["exact", "artisynth"])
+def test_dependent_columns_equal_all_columns(placement):
+    """The prescribed-coupling Jacobian differenced only in the dependent dof blocks is bitwise the
+    reference one (every column, all prescribed bodies re-evaluated), and so are W and Kbb."""
+    mb = table("prescribed")
+    ref = reference(mb)
+    ctx = moved(mb, ref, random_delta(mb, np.random.default_rng(11)))
+    ap = mb.body_index("AP")
+    assert np.array_equal(prescribed_twist_jacobian(mb, ctx.kin, ap, 1e-6),
+                          prescribed_twist_jacobian(mb, ctx.kin, ap, 1e-6, all_columns=True))
+    mb2 = _chain_table()
+    kin2 = moved(mb2, reference(mb2), random_delta(mb2, np.random.default_rng(5))).kin
+    for b in ("P1", "P2"):
+        i = mb2.body_index(b)
+        assert np.array_equal(prescribed_twist_jacobian(mb2, kin2, i, 1e-6),
+                              prescribed_twist_jacobian(mb2, kin2, i, 1e-6, all_columns=True))
+    fast, full = spring(mb, ref, placement=placement), spring(mb, ref, placement=placement, coupling_columns="all")
+    r, r0 = fast.evaluate(ctx), full.evaluate(ctx)
+    assert np.array_equal(r.W, r0.W) and np.array_equal(r.Kbb, r0.Kbb)
+    assert np.array_equal(fast.axial_force(ctx)[1], full.axial_force(ctx)[1])
+    with pytest.raises(ValueError, match="coupling_columns"):
+        spring(mb, ref, coupling_columns="some")

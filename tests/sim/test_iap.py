@@ -147,3 +147,17 @@ def test_bad_parameters():
         AbdominalCavity(p_offset_Pa=300 * MMHG_PA)
     with pytest.raises(ValueError):
         AbdominalCavity(d_AC_ref_m=0.0)
+
+
+def test_dependent_coupling_columns_equal_all_columns():
+    """The IAP tangent with the plate's coupling Jacobian differenced only in the dependent dof blocks
+    is bitwise the reference (all columns) one."""
+    mb, ref, iap = build()
+    _, _, iap_all = build(coupling_columns="all")
+    d = random_delta(mb, np.random.default_rng(8), trans=0.003, rot=0.03)
+    d[block(mb, "AP_IAP")] = 0
+    d[block(mb, "AP_IAP").start:block(mb, "AP_IAP").start + 3] = 0.01 * N_IN
+    ctx = moved(mb, ref, d)
+    r, r0 = iap.evaluate(ctx), iap_all.evaluate(ctx)
+    assert r.detail.F_AP_N > 0 and np.abs(r.Kbb[:, block(mb, "L1")]).max() > 0
+    assert np.array_equal(r.W, r0.W) and np.array_equal(r.Kbb, r0.Kbb)
