@@ -29,7 +29,7 @@ import numpy as np
 
 from sim.forces.elements import Context, ElementResult
 from sim.muscles.millard import MillardParameters, MuscleForces, millard_force
-from sim.muscles.paths import PathGeometry, PathSet, evaluate_paths
+from sim.muscles.paths import PathGeometry, PathSet, evaluate_paths, path_hessian
 
 #: resting muscle tone added to every fascicle's activation [-] (Remus et al. 2023, Sect. 2.9: 0.1 %)
 RESTING_ACTIVATION = 0.001
@@ -126,7 +126,7 @@ class MuscleElement:
         W = -J.T @ mf.F
         K = C = None
         if tangent:
-            H = evaluate_paths(ctx.inputs.paths, ctx.mb, ctx.kin, tangent=True, weights=mf.F).H
+            H = path_hessian(ctx.inputs.paths, ctx.mb, ctx.kin, pe, mf.F)
             K = (J.T * mf.dF_dl) @ J + H
             C = (J.T * mf.dF_dldot) @ J
         _, da = ms.activations(ctx.inputs.excitations)

@@ -23,6 +23,7 @@ with its carrier.
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Mapping, Sequence
 
@@ -424,32 +425,46 @@ def evaluate_paths(geom: PathGeometry, mb: Multibody, kin: Kinematics, tangent: 
             row = np.concatenate([u[mv], np.cross(a[mv], u[mv])], axis=1) * sgn
             np.add.at(J, (geom.piece_muscle[mv], dof[mv]), row)
     J = J.reshape(m, 6 * n)
-    H = None
+    pe = PathEval(lengths, u, L, p0, p1, J, None)
     if tangent and weights is not None:
-        F = np.asarray(weights, float)[geom.piece_muscle]
-        Np = len(L)
-        G = np.zeros((Np, 3, 12))                      # ∂d/∂[δ_dof1; δ_dof0]
-        I3 = np.broadcast_to(np.eye(3), (Np, 3, 3))
-        m1 = (dof1 >= 0)[:, None, None]
-        m0 = (dof0 >= 0)[:, None, None]
-        G[:, :, 0:3] = I3 * m1
-        G[:, :, 3:6] = -skew(a1) * m1
-        G[:, :, 6:9] = -I3 * m0
-        G[:, :, 9:12] = skew(a0) * m0
-        P = (np.eye(3)[None] - u[:, :, None] * u[:, None, :]) / Ls[:, None, None]
-        Hp = np.einsum("nki,nkl,nlj->nij", G, P, G)
-        for off, a, w, mk in ((3, a1, u, dof1 >= 0), (9, a0, -u, dof0 >= 0)):
-            wa = w[:, :, None] * a[:, None, :]
-            T = 0.5 * (wa + np.swapaxes(wa, 1, 2)) - np.einsum("ni,ni->n", w, a)[:, None, None] * np.eye(3)[None]
-            Hp[:, off:off + 3, off:off + 3] += T * mk[:, None, None]
-        Hp *= (F * (L > 0))[:, None, None]
-        idx = np.concatenate([6 * np.maximum(dof1, 0)[:, None] + np.arange(6)[None],
-                              6 * np.maximum(dof0, 0)[:, None] + np.arange(6)[None]], axis=1)
-        keep = np.concatenate([np.repeat((dof1 >= 0)[:, None], 6, 1), np.repeat((dof0 >= 0)[:, None], 6, 1)], axis=1)
-        Hp *= keep[:, :, None] * keep[:, None, :]
-        H = np.zeros((6 * n, 6 * n))
-        np.add.at(H, (idx[:, :, None], idx[:, None, :]), Hp)
-    return PathEval(lengths, u, L, p0, p1, J, H)
+        pe = dataclasses.replace(pe, H=path_hessian(geom, mb, kin, pe, weights))
+    return pe
+
+
+def path_hessian(geom: PathGeometry, mb: Multibody, kin: Kinematics, pe: PathEval, weights: np.ndarray) -> np.ndarray:
+    """Σ_i F_i ∂²l_i/∂δ² (6n, 6n) from an existing evaluation ``pe`` of ``geom`` at ``kin`` (the formula of
+    :func:`evaluate_paths`), without recomputing the pieces."""
+    n = mb.n_bodies
+    L, u = pe.piece_length, pe.piece_u
+    Ls = np.where(L > 0, L, 1.0)
+    dof1, dof0 = mb.dof_of_body[geom.piece_body1], mb.dof_of_body[geom.piece_body0]
+    c1, c0 = mb.carrier[geom.piece_body1], mb.carrier[geom.piece_body0]
+    a1 = pe.p1_W - kin.p_WB[np.where(c1 >= 0, c1, 0)]
+    a0 = pe.p0_W - kin.p_WB[np.where(c0 >= 0, c0, 0)]
+    F = np.asarray(weights, float)[geom.piece_muscle]
+    Np = len(L)
+    G = np.zeros((Np, 3, 12))                      # ∂d/∂[δ_dof1; δ_dof0]
+    I3 = np.broadcast_to(np.eye(3), (Np, 3, 3))
+    m1 = (dof1 >= 0)[:, None, None]
+    m0 = (dof0 >= 0)[:, None, None]
+    G[:, :, 0:3] = I3 * m1
+    G[:, :, 3:6] = -skew(a1) * m1
+    G[:, :, 6:9] = -I3 * m0
+    G[:, :, 9:12] = skew(a0) * m0
+    P = (np.eye(3)[None] - u[:, :, None] * u[:, None, :]) / Ls[:, None, None]
+    Hp = np.einsum("nki,nkl,nlj->nij", G, P, G, optimize=True)
+    for off, a, w, mk in ((3, a1, u, dof1 >= 0), (9, a0, -u, dof0 >= 0)):
+        wa = w[:, :, None] * a[:, None, :]
+        T = 0.5 * (wa + np.swapaxes(wa, 1, 2)) - np.einsum("ni,ni->n", w, a)[:, None, None] * np.eye(3)[None]
+        Hp[:, off:off + 3, off:off + 3] += T * mk[:, None, None]
+    Hp *= (F * (L > 0))[:, None, None]
+    idx = np.concatenate([6 * np.maximum(dof1, 0)[:, None] + np.arange(6)[None],
+                          6 * np.maximum(dof0, 0)[:, None] + np.arange(6)[None]], axis=1)
+    keep = np.concatenate([np.repeat((dof1 >= 0)[:, None], 6, 1), np.repeat((dof0 >= 0)[:, None], 6, 1)], axis=1)
+    Hp *= keep[:, :, None] * keep[:, None, :]
+    flat = (idx[:, :, None] * (6 * n) + idx[:, None, :]).ravel()
+    return np.bincount(flat, Hp.ravel(), minlength=36 * n * n).reshape(6 * n, 6 * n)
+
 
 
 def length_rates(geom: PathGeometry, mb: Multibody, kin: Kinematics, V: np.ndarray) -> np.ndarray:

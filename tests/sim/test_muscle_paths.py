@@ -9,7 +9,8 @@ import pytest
 from _paths_helpers import neutral, rows
 from preprocessing.core.errors import LSSInputError
 from sim.bodies.multibody import Body, apply_increment, build_multibody, kinematics
-from sim.muscles.paths import Obstacle, PathGeometry, build_path_set, evaluate_paths, length_rates, straight_geometry
+from sim.muscles.paths import (Obstacle, PathGeometry, build_path_set, evaluate_paths, length_rates, path_hessian,
+                               straight_geometry)
 
 
 def _small():
@@ -100,6 +101,10 @@ def test_length_jacobian_and_second_derivative_vs_finite_differences():
     np.testing.assert_allclose(ev.H, Hfd, atol=2e-5 * np.abs(Hfd).max())
     np.testing.assert_allclose(ev.H, ev.H.T, atol=1e-12)
     assert evaluate_paths(geom, mb, kin, tangent=False, weights=F).H is None
+    # the second derivative from an existing evaluation (the muscle element's path: no second evaluation)
+    pe = evaluate_paths(geom, mb, kin)
+    assert pe.H is None
+    np.testing.assert_array_equal(path_hessian(geom, mb, kin, pe, F), ev.H)
 
 
 def test_length_rates_are_J_times_twist():
