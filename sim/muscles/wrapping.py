@@ -29,6 +29,11 @@ that ArtiSynth's separation control addresses. Not reproduced: ArtiSynth's separ
 step that would break a whole contact group) and its oscillation bookkeeping; the line search and the step
 limit are applied per wrapped segment.
 
+**Paths** (``solve_wrapping(kernels=...)``): the numpy reference iterates all segments together (one
+banded system); the default compiled path (:mod:`sim.muscles.wrap_kernels`) iterates each segment on its
+own (the segments are independent: a converged segment costs nothing more) with a block Thomas solve -
+the same knots to round-off - and skips a converged segment whose end points and obstacles did not move.
+
 **Obstacles** (``RigidCylinder``, ``RigidEllipsoid``, ``maspack.geometry.QuadraticUtils``): the cylinder is
 infinite along its local z, d = ρ − r, radial normal, ∂n/∂x = (I − n nᵀ − e_z e_zᵀ)/ρ; the ellipsoid
 distance is the Euclidean distance to the nearest surface point, found as the root of Eberly's
@@ -63,6 +68,7 @@ import numpy as np
 from scipy.linalg import LinAlgError, solve_banded, solveh_banded
 
 from sim.bodies.multibody import Kinematics
+from sim.muscles import wrap_kernels
 from sim.muscles.paths import PathGeometry, PathSet, straight_geometry
 
 OUTSIDE = 1e10          # distance returned for points far from an obstacle [m]
@@ -183,7 +189,8 @@ class WrapState:
     ``seg_start_W``/``seg_end_W`` (end points at the solve), ``polyline_length_m``, ``iterations``,
     ``converged``, ``force_norm``. Contacts (C, ordered by segment, then along it): ``run_wseg``,
     ``run_obs``, ``run_first``/``run_last`` (knot indices), A/B points ``A_local``/``B_local`` in the
-    obstacle-body frame and ``A_W``/``B_W`` in the world."""
+    obstacle-body frame and ``A_W``/``B_W`` in the world. Obstacles: world poses ``obstacle_R_W``/
+    ``obstacle_p_W`` at the solve."""
 
     knots_W: np.ndarray
     knot_contact: np.ndarray
@@ -203,6 +210,8 @@ class WrapState:
     B_local: np.ndarray
     A_W: np.ndarray
     B_W: np.ndarray
+    obstacle_R_W: np.ndarray
+    obstacle_p_W: np.ndarray
 
     def __post_init__(self):
         for v in self.__dict__.values():
@@ -377,16 +386,66 @@ def _warm_start(st: _Strand, prev: WrapState, kin: Kinematics, xs, xe) -> np.nda
     return x + disp
 
 
+#: values of the ``kernels`` argument of :func:`solve_wrapping`
+KERNELS = ("compiled", "numpy")
+
+
 def solve_wrapping(paths: PathSet, kin: Kinematics, previous: WrapState | None = None,
-                   max_iterations: int = 10) -> WrapState:
+                   max_iterations: int = 10, kernels: str = "compiled", skip_unmoved: bool = True) -> WrapState:
     """Knot-strand solve of all wrapped segments at the poses ``kin`` (module doc).
 
     ``previous`` None: knots initialised on the (deflected) straight line and solved with
     ``paths.settings.initial_iterations`` iterations; otherwise warm-started from ``previous`` with
-    ``max_iterations``."""
+    ``max_iterations``. ``kernels``: "compiled" (per-segment numba iteration of
+    :mod:`sim.muscles.wrap_kernels`; with the line search enabled the numpy path is used) or "numpy" (the
+    reference path: all segments iterated together with numpy). Both give the same knots to round-off
+    (up to a contact decision that round-off flips). ``skip_unmoved`` (compiled path): a segment that
+    converged in ``previous`` and whose end points and candidate obstacles have exactly the same world
+    poses keeps its knots without an iteration (the reference path takes one more Newton step, of the
+    order of the convergence tolerance)."""
+    if kernels not in KERNELS:
+        raise ValueError(f"solve_wrapping: kernels must be one of {KERNELS}, got {kernels!r}")
     R_WO, p_WO = obstacle_poses(paths, kin)
     st = _Strand(paths, R_WO, p_WO)
     xs, xe = _segment_ends(paths, kin)
+    if kernels == "numpy" or paths.settings.line_search:
+        return _solve_reference(paths, kin, previous, max_iterations, st, xs, xe)
+    W = st.W
+    iters = np.full(W, max_iterations if previous is not None else paths.settings.initial_iterations, np.int64)
+    skip = np.zeros(W, bool)
+    if previous is None:
+        x = _initial_knots(st, xs, xe)
+    else:
+        x = np.array(previous.knots_W, float)
+        disp = np.zeros_like(x)
+        inc = previous.knot_contact >= 0
+        if np.any(inc):
+            b = paths.obs_body[previous.knot_contact[inc]]
+            disp[inc] = kin.p_WB[b] + np.einsum("nij,nj->ni", kin.R_WB[b], previous.knot_local[inc]) - x[inc]
+        if skip_unmoved:
+            moved_obs = (np.any(R_WO != previous.obstacle_R_W, axis=(1, 2))
+                         | np.any(p_WO != previous.obstacle_p_W, axis=1))
+            moved = np.any(xs != previous.seg_start_W, axis=1) | np.any(xe != previous.seg_end_W, axis=1)
+            moved |= np.bincount(paths.pair_wseg, moved_obs[paths.pair_obs], minlength=W) > 0
+            skip = ~moved & previous.converged
+            iters[skip] = 0
+        contact = np.where(skip[st.kseg], -1, previous.knot_contact)
+        disp[skip[st.kseg]] = 0.0
+        wrap_kernels.warm_start(x, contact, disp, xs, xe, np.asarray(previous.seg_start_W),
+                                np.asarray(previous.seg_end_W), paths.knot_offset, ~skip)
+    pair_offset = np.searchsorted(paths.pair_wseg, np.arange(W + 1)).astype(np.int64)
+    m = paths.wseg_knots.astype(float)
+    tol_fac = st.Kw * paths.settings.convergence_tol * np.sqrt(1.0 / m)
+    c, d, n, iterations, converged, fnorm, L = wrap_kernels.solve_segments(
+        x, xs, xe, paths.knot_offset, pair_offset, paths.pair_obs, R_WO, p_WO, st.kind, st.axes, float(st.Kw),
+        float(st.Kc), st.damp, float(st.maxd), float(st.margin), tol_fac, iters)
+    converged |= skip
+    return _finish(st, paths, kin, x, c, d, n, xs, xe, L, iterations, converged, fnorm)
+
+
+def _solve_reference(paths: PathSet, kin: Kinematics, previous: WrapState | None, max_iterations: int,
+                     st: _Strand, xs: np.ndarray, xe: np.ndarray) -> WrapState:
+    """The numpy reference path of :func:`solve_wrapping` (all segments iterated together)."""
     W, K = st.W, st.K
     if previous is None:
         x = _initial_knots(st, xs, xe)
@@ -469,8 +528,13 @@ def solve_wrapping(paths: PathSet, kin: Kinematics, previous: WrapState | None =
         converged |= conv_now
     fnorm = np.sqrt(np.bincount(ks, np.sum(f * f, axis=1), minlength=W))
     L = st.length(x, xs, xe)
-    # saved obstacle-body coordinates of the contacting knots
-    knot_local = np.zeros((K, 3))
+    return _finish(st, paths, kin, x, c, d, n, xs, xe, L, iterations, converged, fnorm)
+
+
+def _finish(st: _Strand, paths: PathSet, kin: Kinematics, x, c, d, n, xs, xe, L, iterations, converged,
+            fnorm) -> WrapState:
+    """The state from the solved knots: contacts (d < 0), their obstacle-body coordinates, A/B points."""
+    knot_local = np.zeros((st.K, 3))
     c = np.where(d < 0, c, -1)
     inc = c >= 0
     if np.any(inc):
@@ -478,7 +542,8 @@ def solve_wrapping(paths: PathSet, kin: Kinematics, previous: WrapState | None =
         knot_local[inc] = np.einsum("nji,nj->ni", kin.R_WB[b], x[inc] - kin.p_WB[b])
     runs = _ab_points(st, paths, kin, x, c, n, xs, xe)
     return WrapState(knots_W=x, knot_contact=c, knot_local=knot_local, knot_distance=d, seg_start_W=xs, seg_end_W=xe,
-                     polyline_length_m=L, iterations=iterations, converged=converged, force_norm=fnorm, **runs)
+                     polyline_length_m=L, iterations=iterations, converged=converged, force_norm=fnorm,
+                     obstacle_R_W=st.R_WO, obstacle_p_W=st.p_WO, **runs)
 
 
 def _tangent_points(st: _Strand, obs, pb, pa, na):

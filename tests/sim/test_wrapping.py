@@ -215,3 +215,70 @@ def test_real_table_solve(real):
           f"{t_init * 1e3:.0f} ms ({ws.iterations.max()} iterations max), warm step {t_step * 1e3:.0f} ms "
           f"({ws1.iterations.max()} max), path_geometry {t_geom * 1e3:.1f} ms, evaluate_paths with tangent "
           f"{t_eval * 1e3:.2f} ms; wrapped length gain max {(ev.lengths - straight).max() * 1e3:.2f} mm")
+
+
+def _same_state(a, b, atol=1e-10):
+    """Two wrap states agree to round-off: knots, contacts, A/B points, per-segment bookkeeping."""
+    np.testing.assert_allclose(a.knots_W, b.knots_W, rtol=0, atol=atol)
+    np.testing.assert_array_equal(a.knot_contact, b.knot_contact)
+    np.testing.assert_array_equal(a.iterations, b.iterations)
+    np.testing.assert_array_equal(a.converged, b.converged)
+    np.testing.assert_array_equal(a.run_first, b.run_first)
+    np.testing.assert_array_equal(a.run_last, b.run_last)
+    np.testing.assert_allclose(a.A_W, b.A_W, rtol=0, atol=atol)
+    np.testing.assert_allclose(a.B_W, b.B_W, rtol=0, atol=atol)
+    np.testing.assert_allclose(a.polyline_length_m, b.polyline_length_m, rtol=0, atol=atol)
+    np.testing.assert_allclose(a.force_norm, b.force_norm, rtol=1e-6, atol=1e-12)
+
+
+@pytest.mark.parametrize("case", range(len(CYL_CASES)))
+def test_compiled_equals_numpy_synthetic(case):
+    """Per-segment compiled iteration = the numpy reference (cylinder and ellipsoid, cold and warm)."""
+    mb = _mb()
+    p0, p1 = np.array(CYL_CASES[case][0]), np.array(CYL_CASES[case][1])
+    kin = neutral(mb)
+    data = mb.model.createData()
+    kin1 = kinematics(mb, data, apply_increment(mb, kin, np.array([0.004, -0.003, 0.002, 0.01, -0.02, 0.015])))
+    for ob in (Obstacle("cyl", "cylinder", "ground", np.eye(3), np.zeros(3), radius_m=R_CYL),
+               Obstacle("ell", "ellipsoid", "ground", np.eye(3), np.zeros(3), semi_axes_m=[0.09, 0.07, 0.12])):
+        ps = _one(mb, p0, p1, ob)
+        ws_c, ws_n = solve_wrapping(ps, kin, None), solve_wrapping(ps, kin, None, kernels="numpy")
+        _same_state(ws_c, ws_n)
+        assert len(ws_c.run_wseg) >= 1
+        _same_state(solve_wrapping(ps, kin1, ws_n, 10), solve_wrapping(ps, kin1, ws_n, 10, kernels="numpy"))
+    with pytest.raises(ValueError, match="kernels"):
+        solve_wrapping(ps, kin, None, kernels="fortran")
+
+
+def test_compiled_equals_numpy_real_table(real):
+    """The real muscle table (70 wrapped segments, cylinder and ellipsoids): cold solve and a warm
+    start after a 1° flexion of L1, compiled = numpy reference to round-off; an unmoved, converged
+    segment is skipped (0 iterations) and keeps its knots."""
+    table, mb, ps = real
+    kin = neutral(mb)
+    ws_c = solve_wrapping(ps, kin, None)
+    ws_n = solve_wrapping(ps, kin, None, kernels="numpy")
+    _same_state(ws_c, ws_n)
+    delta = np.zeros(6 * mb.n_bodies)
+    delta[6 * 0 + 4] = np.deg2rad(1.0)
+    kin1 = kinematics(mb, mb.model.createData(), apply_increment(mb, kin, delta))
+    w_c = solve_wrapping(ps, kin1, ws_n, 10, skip_unmoved=False)
+    w_n = solve_wrapping(ps, kin1, ws_n, 10, kernels="numpy")
+    _same_state(w_c, w_n)
+    assert w_n.iterations.max() > 1
+    # skipping: segments whose ends and obstacles did not move keep their knots without an iteration
+    w_s = solve_wrapping(ps, kin1, ws_n, 10)
+    moved = np.any(w_n.seg_start_W != ws_n.seg_start_W, axis=1) | np.any(w_n.seg_end_W != ws_n.seg_end_W, axis=1)
+    for w in range(ps.n_wrapped_segments):
+        if np.any(ws_n.obstacle_R_W[ps.pair_obs[ps.pair_wseg == w]] != w_n.obstacle_R_W[ps.pair_obs[ps.pair_wseg == w]]):
+            moved[w] = True
+    still = ~moved & ws_n.converged
+    assert still.any() and (~still).any()
+    kseg = np.repeat(np.arange(ps.n_wrapped_segments), ps.wseg_knots)
+    assert np.all(w_s.iterations[still] == 0) and np.all(w_s.converged[still])
+    np.testing.assert_array_equal(w_s.knots_W[still[kseg]], ws_n.knots_W[still[kseg]])
+    np.testing.assert_allclose(w_s.knots_W[~still[kseg]], w_n.knots_W[~still[kseg]], rtol=0, atol=1e-10)
+    # the skipped segments differ from the reference's one extra Newton step at the tolerance level
+    ls = evaluate_paths(path_geometry(ps, w_s), mb, kin1).lengths
+    ln = evaluate_paths(path_geometry(ps, w_n), mb, kin1).lengths
+    assert np.abs(ls - ln).max() < 1e-7
