@@ -31,7 +31,7 @@ import numpy as np
 from sim.bodies.multibody import skew
 from sim.forces.elements import Context, ElementResult
 from sim.muscles.millard import MillardParameters, MuscleForces, millard_force
-from sim.muscles.paths import PathGeometry, PathSet, evaluate_paths
+from sim.muscles.paths import PathGeometry, PathSet, evaluate_paths, path_hessian
 
 #: resting muscle tone added to every fascicle's activation [-] (Remus et al. 2023, Sect. 2.9: 0.1 %)
 RESTING_ACTIVATION = 0.001
@@ -128,7 +128,7 @@ class MuscleElement:
         W = -J.T @ mf.F
         K = C = None
         if tangent:
-            H = evaluate_paths(ctx.inputs.paths, ctx.mb, ctx.kin, tangent=True, weights=mf.F).H
+            H = path_hessian(ctx.inputs.paths, ctx.mb, ctx.kin, pe, mf.F)
             K = (J.T * mf.dF_dl) @ J + H
             # H is the symmetric second derivative of the lengths; under the rotation update R <- exp(δθ) R the
             # derivative of a body's moment m (about its origin) adds the antisymmetric ½ [m]× (−∂(a × f)/∂δθ =
