@@ -22,7 +22,7 @@ from analysis.stages.passive import options_from_config as passive_options
 from preprocessing.acquisition import reference_data
 from preprocessing.core.fileio import atomic_path, write_json
 from preprocessing.muscle_model.groups import TABLE2_COUNTS, TABLE2_WRAPPED
-from sim.bodies.active_bodies import body_summary
+from sim.bodies.active_bodies import SUBSTITUTE_NOTE, body_summary
 from sim.model.active import ActiveInputs, ActiveModel, load_active_model, options_from_config
 from sim.solver.newton import new_workspace, initial_state
 from sim.studies.forward import ForwardSchedule, reference_state, run_forward
@@ -70,8 +70,8 @@ def not_sourced(model: ActiveModel) -> list[dict]:
     """Every active-model value without a literature source (shown in the summary and the report)."""
     out = [{"item": f"segment parameter {r['segment']}.{r['parameter']}", "status": "not sourced",
             "note": str(r.get("source", ""))} for r in model.info.get("segment_gaps", [])]
-    out.append({"item": "body mass", "status": "substitute" if "substitute" in model.bodies.body_mass_note else "configured",
-                "note": f"{model.bodies.body_mass_kg:.1f} kg: {model.bodies.body_mass_note}"})
+    out.append({"item": "body mass", "status": "substitute" if "substitute" in model.bodies.body_mass_source else "configured",
+                "note": f"{model.bodies.body_mass_kg:.1f} kg: {model.bodies.body_mass_source}"})
     cav = model.iap.cavity
     out += [{"item": "abdominal cavity diameter d_AC at the reference", "status": "not sourced",
              "note": f"{cav.d_AC_ref_m:.4f} m (active_model.cavity_diameter_m; default: AP centre to L3 body centre)"},
@@ -84,8 +84,11 @@ def not_sourced(model: ActiveModel) -> list[dict]:
              "note": f"{model.spine.mb.body('AP_IAP').mass * 1e3:.1f} g (conditioning choice)"}]
     for b in model.bodies.bodies:
         src = model.bodies.sources.get(b.name, "")
-        if "not sourced" in src and b.name != "AP_IAP":
+        if "not sourced" in src.replace(SUBSTITUTE_NOTE, "") and b.name != "AP_IAP":
             out.append({"item": f"body {b.name}", "status": "not sourced", "note": src})
+    if "TA" in model.muscles.groups:
+        out.append({"item": "transversus abdominis PCSA and fibre ratio", "status": "not sourced",
+                    "note": "data/transversus_abdominis.csv (Bayoglu et al. 2017 data not accessible)"})
     return out
 
 
@@ -96,7 +99,7 @@ def model_summary(model: ActiveModel) -> dict:
     sp = model.frame_spring
     return {
         "bodies": body_summary(model.bodies.bodies, model.bodies.sources),
-        "body_mass_kg": model.bodies.body_mass_kg, "body_mass_source": model.bodies.body_mass_note,
+        "body_mass_kg": model.bodies.body_mass_kg, "body_mass_source": model.bodies.body_mass_source,
         "gravity_m_s2": float(-model.bodies.gravity[2]),
         "fascicles": ms.n_muscles, "include_ta": model.options.include_ta,
         "specific_tension_N_per_cm2": model.options.specific_tension_N_per_cm2,

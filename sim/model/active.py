@@ -334,4 +334,5 @@ def load_active_model(inputs: ActiveInputs, spine_options: SpineOptions, options
                                load_segment_parameters(inputs.segment_parameters), geom, coeffs,
                                read_landmarks(inputs.landmarks), options, source=str(inputs.muscle_table))
     model.info["ap_coefficients"] = coeff_source
+    model.info["muscle_table"] = str(inputs.muscle_table)
     return model
