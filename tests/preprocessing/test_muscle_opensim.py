@@ -19,6 +19,8 @@ sys.path.insert(0, str(Path(__file__).parents[1] / "sim"))
 from _paths_helpers import neutral, table_multibody  # noqa: E402
 from sim.muscles.paths import build_path_set, evaluate_paths, obstacles_from_table  # noqa: E402
 from sim.muscles.wrapping import path_geometry, solve_wrapping  # noqa: E402
+from sim.muscles.moment_arms import MomentArmOptions, pose_sweep  # noqa: E402
+from analysis.opensim_check import compare_level, posable_variant, summary  # noqa: E402  (after importorskip)
 
 pytestmark = pytest.mark.opensim
 
@@ -75,3 +77,35 @@ def test_opensim_wrapped_lengths_vs_knot_strand(model, data_dir):
     print("\nknot strand - OpenSim, wrapped fascicles:\n  " + "\n  ".join(lines) +
           f"\nunwrapped: max |diff| {np.abs(diff[unw]).max():.1e} m")
     assert np.median(np.abs(diff[~unw])) <= 1e-3
+
+
+@pytest.mark.slow
+def test_opensim_moment_arms_at_five_poses(model, data_dir, tmp_path):
+    """Lengths and moment arms about the L4/5 centre at five flexion and five axial-rotation poses: the
+    model (sim.muscles.moment_arms) vs OpenSim on the posable variant of the exported model (ball joint at
+    the centre). Unwrapped fascicles agree to the difference error; wrapped ones are reported per group,
+    bounded where no segment end lies inside its obstacle."""
+    opensim.Logger.setLevelString("error")
+    full, _, folder = model
+    table = pd.read_csv(folder / "muscle_table.csv", keep_default_na=False, na_values=[""])
+    mb = table_multibody(table)
+    ps = build_path_set(table, mb, obstacles_from_table(pd.read_csv(data_dir / "auxiliary_bodies.csv"), mb))
+    kin = neutral(mb)
+    ws = solve_wrapping(ps, kin, None)
+    c = 0.5 * (mb.origin_ref[mb.index["L4"]] + mb.origin_ref[mb.index["L5"]]) * np.array([1.0, 0.0, 1.0])
+    variant = tmp_path / "posable.osim"
+    posable_variant(folder / "lss_muscles.osim", variant, "L45", c, ps, mb)
+    opts = MomentArmOptions(levels=("L45",), carried=())
+    groups = [full[n].group for n in ps.names]
+    cmp = pd.concat([compare_level(variant, ps, mb, "L45", c, pose_sweep(ps, mb, kin, ws, c, "L45", ax, opts),
+                                   opts.step_deg, groups) for ax in ("flexion", "axial_rotation")])
+    assert sorted(cmp["pose_deg"].unique()) == [-10.0, -5.0, 0.0, 5.0, 10.0]
+    unw = cmp[~cmp["wrapped"]]
+    assert unw.loc[unw["quantity"] == "length", "diff"].abs().max() < 1e-9
+    assert unw.loc[unw["quantity"] == "moment_arm_total", "diff"].abs().max() < 1e-9      # same difference quotient
+    assert unw.loc[unw["quantity"] == "moment_arm_held", "diff"].abs().max() < 1e-4       # computeMomentArm, O(h^2)
+    s = summary(cmp)
+    w = s[s["wrapped"]]
+    print("\nmodel - OpenSim, wrapped fascicles (m):\n" + w.to_string())
+    ok = cmp[cmp["wrapped"] & ~cmp["point_inside"] & (cmp["quantity"] == "length")]
+    assert ok["diff"].abs().median() < 1e-3
