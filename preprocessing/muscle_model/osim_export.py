@@ -3,7 +3,10 @@
 Content:
 
 * bodies with mass properties (:func:`body_masses_for_export`; all body frames coincide with the target world frame, as in the
-  target model where body-local = world); the passive spine joints are exported as ``WeldJoint``s
+  target model where body-local = world). The mass properties are *data* passed to :func:`build_osim_tree`:
+  the active model's values (lumped thorax COM_UB, trunk-slice lumbar bodies) enter as rows of its body
+  summary through :func:`body_masses_from_rows` (written by the active-model stage; this layer never imports
+  the simulation code); the passive spine joints are exported as ``WeldJoint``s
   at the neutral pose (ground–sacrum, sacrum–pelvis, sacrum–L5–…–L1–thorax, thorax–humeri), and the
   auxiliary bodies (abdominal plate, lumbar wrapping body) are welded to the sacrum;
 * wrap surfaces as ``WrapEllipsoid`` / ``WrapCylinder`` on their bodies (Table 1 pose; the rotation
@@ -190,6 +193,37 @@ def body_masses_for_export(target_meshes: Mapping, skeleton, thorax_com_m: np.nd
                              "placeholder: REF torso mass/inertia (reference subject, ArtiSynth LumbarSpineBaseDemo.makeThorax); "
                              "COM through the substitute-thorax transform, projected on y = 0")
     return out
+
+
+#: body-table names of the active model -> exported body names
+ACTIVE_BODY_NAMES = {"S1": "sacrum", "lumbar_wrap": "lumbar_wrapping_body"}
+
+
+def body_masses_from_rows(rows, names: Mapping[str, str] = ACTIVE_BODY_NAMES,
+                          only: Sequence[str] | None = None) -> dict[str, BodyMass]:
+    """Mass properties given as data (no import of the simulation layer): one mapping per body with
+    ``name, mass_kg, com_m (3,), inertia_kg_m2 (3x3 about the COM, world axes), source`` - the row format of
+    the active model's body summary (written by the active-model stage). Body names are mapped to the
+    exported names (``names``); ``only``: keep these exported bodies (default all that the export knows)."""
+    known = {c for c, _ in DEFAULT_TREE}
+    keep = set(known if only is None else only)
+    out = {}
+    for r in rows:
+        name = names.get(str(r["name"]), str(r["name"]))
+        if name not in keep:
+            continue
+        I = np.asarray(r["inertia_kg_m2"], float).reshape(3, 3)
+        if not np.allclose(I, I.T, atol=1e-12):
+            raise ValueError(f"body {name}: inertia tensor not symmetric")
+        out[name] = BodyMass(name, float(r["mass_kg"]), tuple(map(float, r["com_m"])),
+                             (float(I[0, 0]), float(I[1, 1]), float(I[2, 2]), float(I[0, 1]), float(I[0, 2]),
+                              float(I[1, 2])), str(r.get("source", "active model body table")))
+    return out
+
+
+def merge_body_masses(base: Mapping[str, BodyMass], override: Mapping[str, BodyMass]) -> dict[str, BodyMass]:
+    """``base`` with the bodies of ``override`` replaced (e.g. the thorax of the active model)."""
+    return {**dict(base), **dict(override)}
 
 
 def body_mass_frame(masses: Mapping[str, BodyMass]) -> pd.DataFrame:

@@ -21,6 +21,8 @@ from sim.muscles.paths import build_path_set, evaluate_paths, obstacles_from_tab
 from sim.muscles.wrapping import path_geometry, solve_wrapping  # noqa: E402
 from sim.muscles.moment_arms import MomentArmOptions, pose_sweep  # noqa: E402
 from analysis.opensim_check import compare_level, posable_variant, summary  # noqa: E402  (after importorskip)
+from sim.muscles.wrapping import obstacle_poses  # noqa: E402
+from preprocessing.muscle_model import osim_export as ox  # noqa: E402
 
 pytestmark = pytest.mark.opensim
 
@@ -107,5 +109,80 @@ def test_opensim_moment_arms_at_five_poses(model, data_dir, tmp_path):
     s = summary(cmp)
     w = s[s["wrapped"]]
     print("\nmodel - OpenSim, wrapped fascicles (m):\n" + w.to_string())
-    ok = cmp[cmp["wrapped"] & ~cmp["point_inside"] & (cmp["quantity"] == "length")]
-    assert ok["diff"].abs().median() < 1e-3
+    ok = cmp[cmp["wrapped"] & ~cmp["point_inside"]]
+    assert ok["diff"].abs().max() < 1e-3          # wrapped, comparable (no segment end inside): <= 1 mm
+
+
+def test_export_wrap_objects_match_the_model_obstacles(model, data_dir):
+    """Every exported WrapCylinder / WrapEllipsoid has the pose and size of the model's obstacle, every
+    PathWrap the model's point range, and the cylinder (finite in OpenSim, infinite in the model) covers
+    all knots in contact at the neutral pose."""
+    full, _, folder = model
+    table = pd.read_csv(folder / "muscle_table.csv", keep_default_na=False, na_values=[""])
+    mb = table_multibody(table)
+    ps = build_path_set(table, mb, obstacles_from_table(pd.read_csv(data_dir / "auxiliary_bodies.csv"), mb))
+    kin = neutral(mb)
+    R_WO, p_WO = obstacle_poses(ps, kin)
+    osim = opensim.Model(str(folder / "lss_muscles.osim"))
+    state = osim.initSystem()
+    seen = set()
+    for b in range(osim.getBodySet().getSize()):
+        body = osim.getBodySet().get(b)
+        for k in range(body.getWrapObjectSet().getSize()):
+            w = body.getWrapObjectSet().get(k)
+            o = [i for i, ob in enumerate(ps.obstacles) if ob.name == w.getName()][0]
+            X = w.getFrame().getTransformInGround(state)
+            T = w.getTransform()                          # wrap object in its body frame (body frame = world here)
+            R = np.array([[T.R().get(i, j) for j in range(3)] for i in range(3)])
+            p = np.array([T.p().get(i) for i in range(3)])
+            Rg = np.array([[X.R().get(i, j) for j in range(3)] for i in range(3)])
+            assert np.abs(Rg - np.eye(3)).max() < 1e-12
+            assert np.abs(R - R_WO[o]).max() < 1e-12 and np.abs(p - p_WO[o]).max() < 1e-12
+            ob = ps.obstacles[o]
+            if ob.kind == "cylinder":
+                cyl = opensim.WrapCylinder.safeDownCast(w)
+                assert abs(cyl.get_radius() - ob.radius_m) < 1e-15
+                ws = solve_wrapping(ps, kin, None)
+                on = ws.knot_contact == o
+                z = (ws.knots_W[on] - p_WO[o]) @ R_WO[o][:, 2]
+                assert on.any() and np.abs(z).max() < 0.5 * cyl.get_length()
+            else:
+                ell = opensim.WrapEllipsoid.safeDownCast(w)
+                d = ell.get_dimensions()
+                assert np.allclose([d.get(i) for i in range(3)], ob.semi_axes_m, atol=1e-15)
+            seen.add(ob.name)
+    assert seen == {o.name for o in ps.obstacles}
+    ms = osim.getMuscles()
+    for i in range(ms.getSize()):
+        m = ms.get(i)
+        f = ps.index(m.getName())
+        pws = m.getGeometryPath().getWrapSet()
+        got = sorted((ps.obstacles.index([o for o in ps.obstacles if o.name == pws.get(k).getWrapObjectName()][0]),
+                      pws.get(k).get_range(0), pws.get(k).get_range(1)) for k in range(pws.getSize()))
+        want = sorted((o, lo + 1 if lo >= 0 else -1, hi + 1 if hi >= 0 else -1) for o, lo, hi in ps.wrap_specs[f])
+        assert got == want, m.getName()
+
+
+def test_export_takes_mass_properties_as_data(model, auxiliary_bodies, tmp_path):
+    """The thorax (or any body) mass properties passed as data rows (the active model's body summary
+    format) are what the .osim carries."""
+    full, params, folder = model
+    I = np.array([[0.9, 0.01, -0.02], [0.01, 0.8, 0.03], [-0.02, 0.03, 0.3]])
+    rows_ = [{"name": "thorax", "mass_kg": 31.5, "com_m": [0.01, 0.0, 0.35], "inertia_kg_m2": I.tolist(),
+              "source": "test row"}, {"name": "S1", "mass_kg": 0.4, "com_m": [0.0, 0.0, 0.0],
+                                      "inertia_kg_m2": np.eye(3).tolist()}, {"name": "AP_IAP", "mass_kg": 1.0,
+                                                                             "com_m": [0, 0, 0], "inertia_kg_m2": np.eye(3).tolist()}]
+    masses = ox.body_masses_from_rows(rows_, only=("thorax",))
+    assert set(masses) == {"thorax"}
+    assert set(ox.body_masses_from_rows(rows_)) == {"thorax", "sacrum"}
+    ox.write_osim(tmp_path / "m.osim", full, params, auxiliary_bodies, masses)
+    osim = opensim.Model(str(tmp_path / "m.osim"))
+    osim.initSystem()
+    th = osim.getBodySet().get("thorax")
+    assert th.getMass() == 31.5
+    c = th.getMassCenter()
+    assert np.allclose([c.get(i) for i in range(3)], [0.01, 0.0, 0.35], atol=0)
+    J = th.getInertia()
+    m_, p_ = J.getMoments(), J.getProducts()
+    assert np.allclose([m_.get(i) for i in range(3)], np.diag(I)) and np.allclose([p_.get(i) for i in range(3)],
+                                                                                   [I[0, 1], I[0, 2], I[1, 2]])
