@@ -29,8 +29,9 @@ OpenSim ``MomentArmSolver`` definition), methods:
   wrap-solve tolerance; it differs from ``central`` by the motion of the prescribed bodies (reacted, so it
   transmits no force to the block).
 
-Cost on the full model (2 x 129 fascicles, 70 wrapped segments, 8184 knots): one warm-started wrap solve
-≈ 0.2-0.5 s; a table of 2 levels x 3 axes x 5 poses needs 30 pose solves + 120 difference solves.
+Cost on the full model (2 x 129 fascicles, 70 wrapped segments, 8184 knots): 5 wrap solves per pose (the
+pose, θ ± h moving and θ ± h held), ≈ 0.4-0.7 s each; the default table (2 levels x 3 axes x 5 poses,
+150 solves) took 109 s on a shared 2-core machine.
 """
 from __future__ import annotations
 
