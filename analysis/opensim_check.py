@@ -22,7 +22,8 @@ kinematic bodies held; model: ``central_fixed_prescribed``). OpenSim wraps analy
 finite length; ``WrapEllipsoid`` hybrid method), the model with the ArtiSynth knot strand
 (:mod:`sim.muscles.wrapping`).
 
-OpenSim is an optional dependency (the ``test`` extra); only the tests and this check import it.
+OpenSim is an optional dependency (the ``test`` extra, installed by the Makefile): without it the
+active-model stage writes the model's moment arms and states that the OpenSim check was not run.
 """
 from __future__ import annotations
 
@@ -31,13 +32,23 @@ from pathlib import Path
 from typing import Sequence
 
 import numpy as np
-import opensim
 import pandas as pd
 from scipy.spatial.transform import Rotation
 
 from sim.bodies.multibody import Kinematics, Multibody
 from sim.muscles.moment_arms import AXES, LEVEL_BLOCK, PoseSample, block_bodies, posed_kinematics
 from sim.muscles.paths import PathSet
+
+try:                                   # optional dependency (the ``test`` extra the Makefile installs)
+    import opensim
+except ImportError:                    # pragma: no cover - depends on the environment
+    opensim = None
+
+
+def available() -> bool:
+    """Whether the OpenSim Python package is importable (the check is skipped with a note otherwise)."""
+    return opensim is not None
+
 
 #: model (body table) name -> exported body name
 OSIM_BODY = {"S1": "sacrum", "lumbar_wrap": "lumbar_wrapping_body"}

@@ -43,8 +43,8 @@ STUDY_STAGES: tuple[tuple[str | None, str, str], ...] = (
     ("spinebench", "SpineBench in vitro scorecard (passive model)", "2.1; SpineBench"),
     ("registration", "Muscle registration, TA, auxiliary bodies", "2.2-2.3"),
     ("abdominal", "Abdominal kinematics from motion capture", "2.4"),
-    (None, "Intra-abdominal pressure model", "2.5"),
-    (None, "Active model with tracking controller (forward dynamics)", "2.6"),
+    ("active_model", "Active model: thorax, auxiliary bodies, muscles, wrapping, IAP", "2.1-2.5"),
+    (None, "Tracking controller (data tracking)", "2.6"),
     (None, "Calibration of the maximum specific muscle tension K", "2.7"),
     (None, "Calibration of lumbar segmental rotation contributions", "2.8"),
     (None, "13 sagittal load cases with/without TA vs in vivo data", "2.9"),
@@ -263,6 +263,95 @@ def _stage_pages(pdf: PdfPages, stage_title: str, files: Sequence[Path], synth: 
                    fontsize=7.0)
 
 
+def _by_name(files: Sequence[Path]) -> dict[str, Path]:
+    return {f.name: f for f in files}
+
+
+def active_model_tables(summary: Mapping, forward: Mapping | None, opensim: pd.DataFrame | None) -> dict:
+    """The tables of the report's active-model section from the stage's records (SI inside, mm/deg/kg shown)."""
+    bodies = pd.DataFrame([{"body": b["name"], "kind": b["kind"], "parent": b["parent"] or "",
+                            "mass_kg": b["mass_kg"], "COM x, y, z [mm]": ", ".join(f"{1e3 * c:.1f}" for c in b["com_m"]),
+                            "source": b["source"]} for b in summary["bodies"]])
+    groups = pd.DataFrame(summary["groups"])
+    groups = groups[groups["side"] == "R"].drop(columns="side").rename(columns={
+        "fascicles": "fascicles/side", "table2_fascicles": "Table 2", "wrapped_lumbar": "wrapped lumbar",
+        "table2_wrapped_lumbar": "Table 2 lumbar", "wrapped_thoracic": "wrapped thoracic",
+        "table2_wrapped_thoracic": "Table 2 thoracic", "F0_sum_N": "sum F0 per side [N]"})
+    gaps = pd.DataFrame(summary.get("not_sourced", []))
+    out = {"bodies": bodies, "groups": groups, "gaps": gaps}
+    if opensim is not None and len(opensim):
+        c = opensim.assign(absdiff_mm=opensim["diff"].abs() * 1e3)
+        c = c[~c["point_inside"].astype(bool)]
+        out["opensim"] = (c.groupby(["quantity", "wrapped", "group"])["absdiff_mm"]
+                          .agg(rows="size", median_mm="median", max_mm="max").reset_index())
+    if forward is not None:
+        fin = forward.get("final", {})
+        out["forward"] = pd.DataFrame([
+            {"quantity": "status", "value": forward.get("status")},
+            {"quantity": "steps x h [s]", "value": f"{forward.get('steps')} x {forward.get('h_s')}"},
+            {"quantity": "wall time [s]", "value": forward.get("wall_s")},
+            {"quantity": "mean implicit step [s]", "value": forward.get("step_s_mean")},
+            {"quantity": "mean wrap update [s]", "value": forward.get("wrap_s_mean")},
+            {"quantity": "mean Newton iterations per step", "value": forward.get("iterations_mean")},
+            {"quantity": "thorax flexion at the end [deg]", "value": fin.get("thorax_flexion_deg")},
+            {"quantity": "sum of fascicle forces at the end [N]", "value": fin.get("muscle_force_sum_N")},
+            {"quantity": "IAP at the end [mmHg]", "value": fin.get("iap_mmHg")},
+            {"quantity": "smallest energy dissipated after the ramp [J] (>= 0)", "value": forward.get("dissipated_min_J")},
+        ])
+    return out
+
+
+def _active_pages(pdf: PdfPages, stage_title: str, files: Sequence[Path]) -> None:
+    f = _by_name(files)
+    if "model_summary.json" not in f or not f["model_summary.json"].exists():
+        _text_page(pdf, stage_title, ["missing output: model_summary.json"])
+        return
+    summary = json.loads(f["model_summary.json"].read_text())
+    fw = json.loads(f["forward_summary.json"].read_text()) if "forward_summary.json" in f and \
+        f["forward_summary.json"].exists() else None
+    osim = None
+    if "moment_arms_opensim.csv" in f and f["moment_arms_opensim.csv"].exists():
+        osim = pd.read_csv(f["moment_arms_opensim.csv"])
+    t = active_model_tables(summary, fw, osim)
+    w = summary["wrapping"]
+    _text_page(pdf, f"{stage_title} (Remus et al. 2023, Sect. 2.1-2.5)", [
+        f"{summary['fascicles']} fascicles ({'with' if summary['include_ta'] else 'without'} TA), "
+        f"{len(summary['exciters'])} exciters (12 activation groups per side), Millard2012 rigid tendon "
+        f"({summary['curves']} curves, force-velocity {'on' if summary['force_velocity'] else 'off'}), "
+        f"K = {summary['specific_tension_N_per_cm2']:g} N/cm2, resting tone {100 * summary['resting_activation']:g} %.",
+        f"Body mass {summary['body_mass_kg']:.1f} kg ({summary['body_mass_source']}); gravity "
+        f"{summary['gravity_m_s2']:g} m/s2.",
+        f"Wrapping: {w['wrapped_segments']} wrapped segments, {w['knots']} knots (ArtiSynth knot strand), "
+        f"{w['reference_solve_converged']} converged at the reference; {w['fascicles_lengthened_by_wrapping']} "
+        f"fascicles lengthened by wrapping (median ratio {w['length_ratio_wrapped_median']:.4f}, max "
+        f"{w['length_ratio_wrapped_max']:.4f}); their optimal fibre and tendon slack lengths are rescaled by it.",
+        f"FrameSpring AP-AP_IAP: {summary['frame_spring']['source']}. IAP: Eq. 3, c_w = {summary['iap']['c_w']}, "
+        f"d_AC = {summary['iap']['d_AC_ref_m']:.3f} m, h_AC = {summary['iap']['h_AC_ref_m']:.3f} m at the reference.",
+        f"Abdominal plate kinematics: {summary['ap_coefficients']}.",
+        "",
+        "Forces on the kinematic bodies (abdominal plate AP, lumbar wrapping cylinder) are reacted, as in",
+        "ArtiSynth; the tracking controller and the load cases (Sect. 2.6-2.9) are not built yet.",
+        f"OpenSim check of lengths and moment arms: {summary.get('opensim_check', {}).get('status', 'not run')}.",
+    ])
+    _table_pages(pdf, f"{stage_title}: bodies", t["bodies"])
+    _table_pages(pdf, f"{stage_title}: fascicles per group (right side; the left mirrors it)", t["groups"],
+                 note="Wrapped counts: fascicles with a wrap segment on the lumbar cylinder / thoracic ellipsoids; "
+                      "Table 2 of Remus et al. 2023 for comparison.")
+    if "opensim" in t:
+        _table_pages(pdf, f"{stage_title}: lengths and moment arms vs OpenSim (|model - OpenSim|)", t["opensim"],
+                     note="About the L4/5 and L5/S1 disc centres, flexion / lateral bending / axial rotation; rows with "
+                          "a path point inside an obstacle are excluded (the two wrap methods are not comparable).")
+    if "forward" in t:
+        _table_pages(pdf, f"{stage_title}: forward run with constant excitations", t["forward"])
+    if len(t["gaps"]):
+        _table_pages(pdf, f"{stage_title}: values not sourced", t["gaps"])
+    for name in ("muscle_curves.png", "moment_arms_L45.png", "moment_arms_L51.png", "forward.png"):
+        if name in f and f[name].exists():
+            _image_page(pdf, f"{stage_title}: {name}", f[name])
+    listing = [f"  {p}" for p in files]
+    _text_page(pdf, f"{stage_title}: output files", listing, fontsize=7.0)
+
+
 def stage_status(stage_files: Mapping[str, Iterable[str]]) -> pd.DataFrame:
     rows = []
     for key, title, section in STUDY_STAGES:
@@ -312,11 +401,14 @@ def build_report(output: str | Path, stage_files: Mapping[str, Iterable[str]], i
             if not files:
                 _text_page(pdf, f"{stage_title} (section {section})", ["This stage is not part of the workflow yet."])
                 continue
+            if key == "active_model":
+                _active_pages(pdf, stage_title, files)
+                continue
             _stage_pages(pdf, stage_title, files, synth)
 
         _table_pages(pdf, "In vivo comparison data (sourced values)", invivo,
-                     note="Model values for these load cases need the active model (section 2.6), which is not "
-                          "built yet: no comparison is shown rather than an invented one.")
+                     note="Model values for these load cases need the tracking controller and the load cases "
+                          "(sections 2.6-2.9), which are not built yet: no comparison is shown rather than an invented one.")
         if gaps_csv is not None:
             _table_pages(pdf, "Known gaps in the in vivo data", pd.read_csv(gaps_csv))
         unsourced = unsourced_parameters(Path(invivo_csv).parent)

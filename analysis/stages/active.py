@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import tempfile
 import time
 from pathlib import Path
 
@@ -16,13 +17,21 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
+from analysis import opensim_check
 from analysis.figures.active import plot_forward
+from analysis.figures.moment_arms import moment_arm_figure
 from analysis.figures.muscle_curves import plot_muscle_curves
 from analysis.stages.passive import options_from_config as passive_options
 from preprocessing.acquisition import reference_data
 from preprocessing.core.fileio import atomic_path, write_json
+from preprocessing.muscle_model.auxiliary_bodies import load_auxiliary_bodies
 from preprocessing.muscle_model.groups import TABLE2_COUNTS, TABLE2_WRAPPED
+from preprocessing.muscle_model.muscle_table import read_muscle_table
+from preprocessing.muscle_model.osim_export import (body_masses_from_rows, merge_body_masses, read_body_masses,
+                                                   write_osim)
 from sim.bodies.active_bodies import SUBSTITUTE_NOTE, body_summary
+from sim.bodies.multibody import kinematics
+from sim.muscles.moment_arms import COLUMNS as MOMENT_ARM_COLUMNS, METHODS, MomentArmOptions, pose_sweep
 from sim.model.active import ActiveInputs, ActiveModel, load_active_model, options_from_config
 from sim.solver.newton import new_workspace, initial_state
 from sim.studies.forward import ForwardSchedule, reference_state, run_forward
@@ -122,6 +131,52 @@ def model_summary(model: ActiveModel) -> dict:
     }
 
 
+def moment_arms(model: ActiveModel, poses_deg, osim: str | None, workdir: Path) -> tuple[pd.DataFrame, pd.DataFrame | None]:
+    """Model moment arms about the L4/5 and L5/S1 disc centres (:mod:`sim.muscles.moment_arms`; every axis and
+    pose, every method) and, if OpenSim is importable and ``osim`` given, the comparison with OpenSim on
+    the posable variant of the exported model (:mod:`analysis.opensim_check`)."""
+    m = model.spine
+    mb = m.mb
+    paths = model.muscles.paths
+    kin0 = kinematics(mb, mb.model.createData(), mb.neutral())
+    opts = MomentArmOptions(poses_deg=tuple(float(p) for p in poses_deg))
+    wrapped = np.zeros(paths.n_muscles, bool)
+    wrapped[paths.seg_muscle[paths.wseg_segment]] = True
+    rows, comp = [], []
+    check = osim is not None and opensim_check.available()
+    bar = tqdm(total=len(opts.levels) * len(opts.axes), desc="moment arms (level x axis)")
+    for level in opts.levels:
+        centre = m.disc_centre[level]
+        variant = workdir / f"posable_{level}.osim"
+        if check:
+            opensim_check.posable_variant(osim, variant, level, centre, paths, mb)
+        for ax in opts.axes:
+            samples = pose_sweep(paths, mb, kin0, model.wrap0, centre, level, ax, opts)
+            for smp in samples:
+                for meth in METHODS:
+                    rows.append(pd.DataFrame({
+                        "fascicle": list(paths.names), "group": list(model.muscles.groups),
+                        "side": list(model.muscles.sides), "level": level, "axis": ax, "pose_deg": smp.pose_deg,
+                        "length_m": smp.lengths, "moment_arm_m": smp.arms[meth], "method": meth, "wrapped": wrapped,
+                        "converged": smp.converged, "point_inside": smp.point_inside}))
+            if check:
+                comp.append(opensim_check.compare_level(variant, paths, mb, level, centre, samples, opts.step_deg,
+                                                        model.muscles.groups))
+            bar.update(1)
+    bar.close()
+    table = pd.concat(rows, ignore_index=True)[list(MOMENT_ARM_COLUMNS)]
+    return table, (pd.concat(comp, ignore_index=True) if comp else None)
+
+
+def write_active_osim(model: ActiveModel, files: dict, path) -> None:
+    """The exported OpenSim model with the active model's segment parameters (thorax with COM_UB, lumbar
+    trunk slices) in place of the registration stage's mesh-based masses."""
+    muscles, params = read_muscle_table(files["muscle_table"])
+    base = read_body_masses(files["body_masses"])
+    masses = merge_body_masses(base, body_masses_from_rows(body_summary(model.bodies.bodies, model.bodies.sources)))
+    write_osim(path, muscles, params, load_auxiliary_bodies(files["auxiliary"]), masses)
+
+
 def run_active_model(record, sdf_grids, files: dict, ap_fit, cfg: dict, passive_cfg: dict, muscle_cfg: dict,
                      out: dict) -> None:
     t0 = time.perf_counter()
@@ -134,8 +189,33 @@ def run_active_model(record, sdf_grids, files: dict, ap_fit, cfg: dict, passive_
              model.n_exciters, model.spine.mb.n_bodies, build_s)
     summary = model_summary(model)
     summary["build_s"] = build_s
-    write_json(out["summary"], summary)
     plot_muscle_curves(out["curves"])
+    write_active_osim(model, files, out["osim"])
+    t1 = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="lss-osim-") as work:        # posable OpenSim variants
+        table, comp = moment_arms(model, cfg["moment_arm_poses_deg"], out["osim"], Path(work))
+    with atomic_path(out["moment_arms"]) as tmp:
+        table.to_csv(tmp, index=False, float_format="%.9g")
+    summary["moment_arms_s"] = time.perf_counter() - t1
+    if comp is not None:
+        with atomic_path(out["opensim"]) as tmp:
+            comp.to_csv(tmp, index=False, float_format="%.9g")
+        osum = opensim_check.summary(comp)
+        summary["opensim_check"] = {"status": "compared", "rows": int(len(comp)),
+                                    "summary": osum.to_dict(orient="records")}
+        for level, key in (("L45", "moment_arms_L45"), ("L51", "moment_arms_L51")):
+            moment_arm_figure(comp, level, out[key])
+    else:
+        note = "OpenSim Python package not installed: model moment arms only"
+        summary["opensim_check"] = {"status": "not run", "note": note}
+        with atomic_path(out["opensim"]) as tmp:
+            pd.DataFrame(columns=["fascicle", "group", "wrapped", "level", "axis", "pose_deg", "quantity", "model",
+                                  "opensim", "diff", "point_inside"]).to_csv(tmp, index=False)
+        for key in ("moment_arms_L45", "moment_arms_L51"):
+            moment_arm_figure(table.assign(quantity="moment_arm_total", model=table["moment_arm_m"],
+                                           opensim=np.nan)[table["method"] == "central"],
+                              key[-3:], out[key])
+    write_json(out["summary"], summary)
     # forward run with constant excitations
     fw = cfg["forward"]
     sched = ForwardSchedule(h=float(fw["h_s"]), duration_s=float(fw["duration_s"]),

@@ -9,7 +9,7 @@ import pandas as pd
 import pytest
 from pypdf import PdfReader
 
-from analysis.report import build_report, stage_status
+from analysis.report import active_model_tables, build_report, stage_status
 from analysis.figures.skeleton_views import FIGURE1_VIEWS, Surface, hex_boundary_faces, write_skeleton_views
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -48,13 +48,14 @@ def test_pdf_text_states_every_stage_and_its_status(tmp_path):
     expected = [("Passive hybrid FE-MB spine", "passive_validation done"),
                 ("Muscle registration, TA, auxiliary bodies", "stage not available in this workflow"),
                 ("Abdominal kinematics from motion capture", "incomplete (1 outputs missing) - SYNTHETIC input"),
-                ("Intra-abdominal pressure model", "not built yet"),
+                ("Active model: thorax, auxiliary bodies, muscles, wrapping, IAP", "stage not available in this workflow"),
+                ("Tracking controller (data tracking)", "not built yet"),
                 ("13 sagittal load cases with/without TA vs in vivo data", "not built yet")]
     for stage, status in expected:
         row = [ln for ln in lines if stage in ln]
         assert len(row) == 1, f"stage {stage!r} not one row of the status table: {row}"
         assert status in row[0]
-    assert sum(" - not built yet" in ln for ln in lines) == 5  # rule "-", status: the five unbuilt stages
+    assert sum(" - not built yet" in ln for ln in lines) == 4  # rule "-", status: the four unbuilt stages
     text = "\n".join(p.extract_text() for p in reader.pages)
     assert "probe_key" in text, "the configuration appendix is in the PDF"
     assert "flexion_deg" in text, "the stage's table is in the PDF"
@@ -67,7 +68,7 @@ def test_stage_status_names_unbuilt_and_synthetic_stages(tmp_path):
     row = st.set_index("rule")
     assert row.loc["abdominal", "status"] == "done - SYNTHETIC input"
     assert row.loc["passive_validation", "status"].startswith("incomplete")
-    assert (st["status"] == "not built yet").sum() == 5  # IAP, active model, two calibrations, load cases
+    assert (st["status"] == "not built yet").sum() == 4  # controller, two calibrations, load cases
 
 
 def test_report_failure_keeps_previous_pdf(tmp_path):
@@ -116,3 +117,22 @@ def test_unsourced_parameters_are_listed(tmp_path):
     assert df.to_dict("records") == [{"table": "a.csv", "item": "pcsa", "value used": "5",
                                       "source": "not sourced: placeholder"}]
     assert len(unsourced_parameters(ROOT / "data")) > 0  # the project's real gaps are shown
+
+
+def test_active_model_section_tables():
+    """The active-model section's tables from the stage records: bodies with COM in mm, one row per group
+    (right side), the OpenSim differences in mm without the rows whose path points lie inside an obstacle."""
+    summary = {"bodies": [{"name": "thorax", "kind": "welded", "parent": "L1", "mass_kg": 25.9,
+                           "com_m": [-0.0085, 0.0, 0.3496], "source": "COM_UB"}],
+               "groups": [{"group": "QL", "side": s, "fascicles": 18, "table2_fascicles": 18, "wrapped_lumbar": 0,
+                           "table2_wrapped_lumbar": 0, "wrapped_thoracic": 0, "table2_wrapped_thoracic": 0,
+                           "F0_sum_N": 346.1} for s in "RL"],
+               "not_sourced": [{"item": "body mass", "status": "substitute", "note": "73 kg"}]}
+    osim = pd.DataFrame({"quantity": ["length"] * 3, "wrapped": [False, True, True], "group": ["QL", "LD", "LD"],
+                         "diff": [1e-7, 2e-4, 0.05], "point_inside": [False, False, True]})
+    t = active_model_tables(summary, {"status": "completed", "steps": 3, "h_s": 0.01, "final": {}}, osim)
+    assert t["bodies"].loc[0, "COM x, y, z [mm]"] == "-8.5, 0.0, 349.6"
+    assert list(t["groups"]["group"]) == ["QL"] and t["groups"].loc[0, "sum F0 per side [N]"] == 346.1
+    ld = t["opensim"][t["opensim"]["group"] == "LD"]
+    assert len(ld) == 1 and ld["max_mm"].iloc[0] == pytest.approx(0.2)       # the inside-point row is excluded
+    assert t["forward"].loc[0, "value"] == "completed" and len(t["gaps"]) == 1

@@ -20,12 +20,18 @@ rule active_model:
         auxiliary=DATA["auxiliary"],
         segments=DATA["segments"],
         reference_bodies=DATA["reference_bodies"],
+        body_masses=f"{MM_DIR}/body_mass_properties.csv",
     output:
         summary=f"{ACTIVE_DIR}/model_summary.json",
         curves=f"{ACTIVE_DIR}/muscle_curves.png",
         forward=f"{ACTIVE_DIR}/forward.csv",
         forward_summary=f"{ACTIVE_DIR}/forward_summary.json",
         forward_figure=f"{ACTIVE_DIR}/forward.png",
+        osim=f"{ACTIVE_DIR}/lss_active.osim",
+        moment_arms=f"{ACTIVE_DIR}/moment_arms.csv",
+        opensim=f"{ACTIVE_DIR}/moment_arms_opensim.csv",
+        moment_arms_L45=f"{ACTIVE_DIR}/moment_arms_L45.png",
+        moment_arms_L51=f"{ACTIVE_DIR}/moment_arms_L51.png",
     params:
         cfg=ACTIVE_CFG,
         passive=PASSIVE_CFG,
