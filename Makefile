@@ -38,6 +38,7 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python -m sim.benchmarks.passive
+	$(BIN)/python -m sim.benchmarks.active
 
 clean-venv:
 	rm -rf $(VENV)

@@ -32,12 +32,15 @@ from preprocessing.passive.passive_model import load_passive_spine
 from sim.bodies.active_bodies import load_segment_parameters, thorax_geometry_from_files
 from sim.bodies.multibody import apply_increment, kinematics
 from sim.forces.elements import Context, ElementResult, StepInputs
-from sim.forces.loads import LoadCase
-from sim.model.active import ActiveModel, ActiveOptions, build_active_model
+from sim.forces.loads import BodyGravity, LoadCase
+from sim.model.active import ActiveModel, ActiveOptions, build_active_model, update_wrapping
 from sim.model.spine import SpineOptions
 from sim.muscles.element import MuscleElement
 from sim.muscles.paths import evaluate_paths
 from sim.muscles.wrapping import path_geometry, solve_wrapping
+from sim.solver.newton import (SolverOptions, assemble, excitation_response, implicit_step, initial_state,
+                               new_workspace, solve_condensed)
+from sim.studies.forward import reference_state as forward_reference
 
 
 def build(results: str, resources: str, config: str = "config/config.yaml") -> ActiveModel:
@@ -120,6 +123,47 @@ def run(model: ActiveModel, repeat: int = 5) -> dict:
     return out
 
 
+def step_costs(model: ActiveModel, steps: int = 6, h: float = 0.01) -> dict:
+    """Implicit-step cost of the same spine with gravity only (passive) and with every active body element
+    (muscles on frozen wrapped paths, FrameSpring, IAP) plus the wrap update after each step, from the
+    same reference state with gravity on; and one excitation-response solve (step, tangent, factorisation
+    and the condensed solve of the 24 excitation columns, the last timed alone)."""
+    opts = SolverOptions()
+    passive = dataclasses.replace(model.spine, body_elements=tuple(
+        e for e in model.spine.body_elements if isinstance(e, BodyGravity)))
+    ws = new_workspace(model.spine)
+    ref, _ = forward_reference(model, ws, initial_state(model.spine), opts)
+    e = np.full(model.n_exciters, 0.02)
+    out = {}
+    for name, spine in (("passive", passive), ("active", model.spine)):
+        ws = new_workspace(spine)
+        st, wrap, geom = ref, model.wrap0, model.geometry0
+        t_step = t_wrap = 0.0
+        its = 0
+        for _ in range(steps):
+            inputs = StepInputs(time=st.time, h=h, excitations=e, gravity_scale=1.0, paths=geom)
+            t0 = time.perf_counter()
+            st, info = implicit_step(spine, ws, st, LoadCase(), inputs, opts)
+            t_step += time.perf_counter() - t0
+            its += info.iterations
+            if name == "active":
+                t0 = time.perf_counter()
+                wrap, geom = update_wrapping(model, kinematics(spine.mb, ws.data, st.q), wrap)
+                t_wrap += time.perf_counter() - t0
+        out[f"{name}_step_s"] = t_step / steps
+        out[f"{name}_wrap_s"] = t_wrap / steps
+        out[f"{name}_iterations"] = its / steps
+    ws = new_workspace(model.spine)
+    inputs = StepInputs(time=ref.time, h=h, excitations=e, gravity_scale=1.0, paths=model.geometry0)
+    t0 = time.perf_counter()
+    excitation_response(model.spine, ws, ref, LoadCase(), inputs, opts)
+    out["excitation_response_s"] = time.perf_counter() - t0
+    asm = assemble(model.spine, ws, ref, LoadCase(), inputs, derivatives=("excitations",))
+    dRr, dRf = asm.dR["excitations"]
+    out["excitation_columns_solve_s"] = _best(lambda: solve_condensed(model.spine, ws, ws.factors, dRr, dRf), 5)
+    return out
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--results", default="results", help="pipeline results directory (registration, passive)")
@@ -146,6 +190,14 @@ def main(argv=None) -> None:
               "frame_spring_max_tangent_difference", "iap_max_tangent_difference"):
         print(f"{k}: {r[k]:.3g}")
     print(f"wrap iterations (max per segment): rest {r['wrap_rest_iterations_max']}, 1 deg {r['wrap_1deg_iterations_max']}")
+    c = step_costs(model)
+    print(f"implicit step (mean of 6 from the reference, gravity on, excitation 0.02): passive {1e3 * c['passive_step_s']:.0f} ms "
+          f"({c['passive_iterations']:.1f} iterations), active {1e3 * c['active_step_s']:.0f} ms "
+          f"({c['active_iterations']:.1f} iterations) + wrap update {1e3 * c['active_wrap_s']:.1f} ms: "
+          f"+{100 * ((c['active_step_s'] + c['active_wrap_s']) / c['passive_step_s'] - 1):.0f} % "
+          f"(load average {os.getloadavg()[0]:.2f})")
+    print(f"excitation response (step + tangent + factorisation + 24 columns): {1e3 * c['excitation_response_s']:.0f} ms; "
+          f"the condensed solve of the 24 columns alone {1e3 * c['excitation_columns_solve_s']:.1f} ms")
 
 
 if __name__ == "__main__":
