@@ -8,6 +8,9 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 CORES  ?= 2
+# single-threaded OpenBLAS: the numerics use small dense matrices, where BLAS threads cost far more than
+# they give on a busy 2-core machine (workflow/rules/common.smk sets the same default for snakemake runs)
+export OPENBLAS_NUM_THREADS ?= 1
 # The workflow profile (rerun-incomplete, show-failed-logs: a rule's error reaches the console). Snakemake
 # finds workflow/profiles/default by itself only when the Snakefile sits in workflow/; ours is at the top.
 SMK    := $(BIN)/snakemake --workflow-profile workflow/profiles/default

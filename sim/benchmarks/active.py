@@ -30,7 +30,7 @@ from preprocessing.muscle_model.auxiliary_bodies import load_auxiliary_bodies
 from preprocessing.muscles.reference_skeleton import load_reference_bodies
 from preprocessing.passive.passive_model import load_passive_spine
 from sim.bodies.active_bodies import load_segment_parameters, thorax_geometry_from_files
-from sim.bodies.multibody import apply_increment, kinematics
+from sim.bodies.multibody import apply_increment, kinematics, skew
 from sim.forces.elements import Context, ElementResult, StepInputs
 from sim.forces.loads import BodyGravity, LoadCase
 from sim.model.active import ActiveModel, ActiveOptions, build_active_model, update_wrapping
@@ -39,7 +39,8 @@ from sim.muscles.element import MuscleElement
 from sim.muscles.paths import evaluate_paths
 from sim.muscles.wrapping import path_geometry, solve_wrapping
 from sim.solver.newton import (SolverOptions, assemble, excitation_response, implicit_step, initial_state,
-                               new_workspace, solve_condensed)
+                               new_workspace, solve_condensed, solve_rigid)
+from sim.studies.forward import ForwardSchedule, run_forward
 from sim.studies.forward import reference_state as forward_reference
 
 
@@ -76,7 +77,11 @@ def _muscles_two_evaluations(el: MuscleElement, ctx: Context) -> ElementResult:
     st, pe = el.state(ctx)
     J, mf = pe.J_l, st.forces
     H = evaluate_paths(ctx.inputs.paths, ctx.mb, ctx.kin, tangent=True, weights=mf.F).H
-    return ElementResult(W=-J.T @ mf.F, Kbb=(J.T * mf.dF_dl) @ J + H, Cbb=(J.T * mf.dF_dldot) @ J)
+    W = -J.T @ mf.F
+    K = (J.T * mf.dF_dl) @ J + H
+    for i, m in enumerate(W.reshape(-1, 6)[:, 3:]):            # the rotation-update skew term, as the element
+        K[6 * i + 3:6 * i + 6, 6 * i + 3:6 * i + 6] += 0.5 * skew(m)
+    return ElementResult(W=W, Kbb=K, Cbb=(J.T * mf.dF_dldot) @ J)
 
 
 def flexed_kinematics(model: ActiveModel, degrees: float = 1.0):
@@ -126,24 +131,28 @@ def run(model: ActiveModel, repeat: int = 5) -> dict:
 def step_costs(model: ActiveModel, steps: int = 6, h: float = 0.01) -> dict:
     """Implicit-step cost of the same spine with gravity only (passive) and with every active body element
     (muscles on frozen wrapped paths, FrameSpring, IAP) plus the wrap update after each step, from the
-    same reference state with gravity on; and one excitation-response solve (step, tangent, factorisation
+    same state after a 0.1 s gravity ramp; and one excitation-response solve (step, tangent, factorisation
     and the condensed solve of the 24 excitation columns, the last timed alone)."""
     opts = SolverOptions()
     passive = dataclasses.replace(model.spine, body_elements=tuple(
         e for e in model.spine.body_elements if isinstance(e, BodyGravity)))
     ws = new_workspace(model.spine)
-    ref, _ = forward_reference(model, ws, initial_state(model.spine), opts)
+    ref0, _ = forward_reference(model, ws, initial_state(model.spine), opts)
+    # start after the gravity ramp (0.1 s) of a forward run with the resting tone
+    rec = run_forward(model, ws, ref0, ForwardSchedule(h=h, duration_s=0.12, gravity_ramp_s=0.1), opts)
+    ref, wrap_ref = rec.state, rec.wrap
+    geom_ref = path_geometry(model.muscles.paths, wrap_ref)
     e = np.full(model.n_exciters, 0.02)
-    out = {}
+    out = {"start_time_s": float(ref.time)}
     for name, spine in (("passive", passive), ("active", model.spine)):
         ws = new_workspace(spine)
-        st, wrap, geom = ref, model.wrap0, model.geometry0
+        st, wrap, geom = ref, wrap_ref, geom_ref
         t_step = t_wrap = 0.0
         its = 0
         for _ in range(steps):
             inputs = StepInputs(time=st.time, h=h, excitations=e, gravity_scale=1.0, paths=geom)
             t0 = time.perf_counter()
-            st, info = implicit_step(spine, ws, st, LoadCase(), inputs, opts)
+            st, info = implicit_step(spine, ws, st, LoadCase(), inputs, opts, max_iterations=8)
             t_step += time.perf_counter() - t0
             its += info.iterations
             if name == "active":
@@ -154,13 +163,14 @@ def step_costs(model: ActiveModel, steps: int = 6, h: float = 0.01) -> dict:
         out[f"{name}_wrap_s"] = t_wrap / steps
         out[f"{name}_iterations"] = its / steps
     ws = new_workspace(model.spine)
-    inputs = StepInputs(time=ref.time, h=h, excitations=e, gravity_scale=1.0, paths=model.geometry0)
+    inputs = StepInputs(time=ref.time, h=h, excitations=e, gravity_scale=1.0, paths=geom_ref)
     t0 = time.perf_counter()
     excitation_response(model.spine, ws, ref, LoadCase(), inputs, opts)
     out["excitation_response_s"] = time.perf_counter() - t0
     asm = assemble(model.spine, ws, ref, LoadCase(), inputs, derivatives=("excitations",))
     dRr, dRf = asm.dR["excitations"]
     out["excitation_columns_solve_s"] = _best(lambda: solve_condensed(model.spine, ws, ws.factors, dRr, dRf), 5)
+    out["excitation_columns_rigid_solve_s"] = _best(lambda: solve_rigid(ws.factors, dRr), 5)
     return out
 
 
@@ -197,7 +207,8 @@ def main(argv=None) -> None:
           f"+{100 * ((c['active_step_s'] + c['active_wrap_s']) / c['passive_step_s'] - 1):.0f} % "
           f"(load average {os.getloadavg()[0]:.2f})")
     print(f"excitation response (step + tangent + factorisation + 24 columns): {1e3 * c['excitation_response_s']:.0f} ms; "
-          f"the condensed solve of the 24 columns alone {1e3 * c['excitation_columns_solve_s']:.1f} ms")
+          f"the solve of the 24 columns alone: through all blocks {1e3 * c['excitation_columns_solve_s']:.1f} ms, "
+          f"rigid system only (used: the muscles load no FE node) {1e3 * c['excitation_columns_rigid_solve_s']:.3f} ms")
 
 
 if __name__ == "__main__":

@@ -1012,7 +1012,10 @@ def excitation_response(model: SpineModel, ws: Workspace, state: State, load: Lo
     m = inputs.n_excitations
     if "excitations" in asm.dR:
         dRr, dRf = asm.dR["excitations"]
-        dxr, _ = solve_condensed(model, ws, fac, dRr, dRf)
+        if any(np.any(x) for x in dRf):
+            dxr, _ = solve_condensed(model, ws, fac, dRr, dRf)
+        else:                       # body forces only (muscles): the condensed rigid system alone is exact
+            dxr = solve_rigid(fac, dRr)
     else:
         dxr = np.zeros((model.n_rigid, m))
     kin1 = kinematics(model.mb, ws.data, new.q, jacobian=False)

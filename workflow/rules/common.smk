@@ -2,7 +2,13 @@
 # Outputs (results/, resources/, logs/, benchmarks/) are relative to the working directory (the
 # repository, or the folder given by --directory, e.g. .test); the project's own files are found
 # from the repository root, so a run in another working directory reads the same data tables.
+import os
 from pathlib import Path
+
+# The numerics call dense BLAS on small matrices (36 x 36 rigid systems, block condensation): OpenBLAS threads
+# slow these down by up to 300x on a busy 2-core machine (measured: lu_solve 36x36, 24 columns, 7.9 ms
+# threaded vs 0.027 ms single-threaded). Jobs inherit this; set the variable yourself to override.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from preprocessing.core.configuration import require_directories, validate_config
 from preprocessing.core.fileio import remove_stale_temporaries
