@@ -169,9 +169,19 @@ def moment_arms(model: ActiveModel, poses_deg, osim: str | None, workdir: Path) 
 
 
 def write_active_osim(model: ActiveModel, files: dict, path) -> None:
-    """The exported OpenSim model with the active model's segment parameters (thorax with COM_UB, lumbar
-    trunk slices) in place of the registration stage's mesh-based masses."""
+    """The exported OpenSim model of the active model: its segment parameters (thorax with COM_UB, lumbar
+    trunk slices) in place of the registration stage's mesh-based masses, and its musculotendon parameters
+    (F0 at the run's K; optimal fibre and tendon slack lengths of wrapped fascicles from the wrapped paths);
+    fascicles not in the model (TA of a w/oTA run) are left out."""
     muscles, params = read_muscle_table(files["muscle_table"])
+    mp = model.muscles.params
+    index = {n: i for i, n in enumerate(mp.names)}
+    keep = [k for k, p in enumerate(params) if p.fascicle in index]
+    muscles = dataclasses.replace(muscles, fascicles=tuple(muscles.fascicles[k] for k in keep))
+    params = [dataclasses.replace(params[k], max_isometric_force_N=float(mp.max_isometric_force_N[index[params[k].fascicle]]),
+                                  optimal_fibre_length_m=float(mp.optimal_fibre_length_m[index[params[k].fascicle]]),
+                                  tendon_slack_length_m=float(mp.tendon_slack_length_m[index[params[k].fascicle]]))
+              for k in keep]
     base = read_body_masses(files["body_masses"])
     masses = merge_body_masses(base, body_masses_from_rows(body_summary(model.bodies.bodies, model.bodies.sources)))
     write_osim(path, muscles, params, load_auxiliary_bodies(files["auxiliary"]), masses)
