@@ -15,17 +15,24 @@ from preprocessing.core.signals import terminate_pool_on_sigterm
 
 ROOT = Path(__file__).resolve().parents[2]
 
-#: a stage in miniature: a fork pool of two workers busy on long tasks; prints the worker pids
+#: a stage in miniature: a fork pool of two workers busy on long tasks; prints the worker pids once both
+#: workers run a task (an idle worker blocked on the task queue would end by itself with the parent)
 STAGE = textwrap.dedent("""
     import multiprocessing as mp, os, sys, time
+    from pathlib import Path
     from preprocessing.core.signals import terminate_pool_on_sigterm
 
+    MARK = Path(sys.argv[1])
+
     def work(i):
+        (MARK / str(os.getpid())).touch()
         time.sleep(600)
 
     if __name__ == "__main__":
         with mp.get_context("fork").Pool(2) as pool, {guard}:
-            res = pool.map_async(work, range(2))
+            res = pool.map_async(work, range(2), chunksize=1)
+            while len(list(MARK.iterdir())) < 2:
+                time.sleep(0.02)
             print(" ".join(str(p.pid) for p in pool._pool), flush=True)
             res.get()
 """)
@@ -46,7 +53,9 @@ def _alive(pid: int) -> bool:
 def _run_stage(tmp_path: Path, guard: str) -> tuple[int, list[int]]:
     script = tmp_path / "stage.py"
     script.write_text(STAGE.format(guard=guard))
-    proc = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, text=True,
+    marks = tmp_path / "started"
+    marks.mkdir()
+    proc = subprocess.Popen([sys.executable, str(script), str(marks)], stdout=subprocess.PIPE, text=True,
                             env={**os.environ, "PYTHONPATH": str(ROOT)})
     workers = [int(x) for x in proc.stdout.readline().split()]
     assert len(workers) == 2 and all(_alive(w) for w in workers)
