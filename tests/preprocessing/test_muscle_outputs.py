@@ -77,6 +77,7 @@ def model(christophy_geometry, vhp_geometry, tmp_path_factory, data_dir, referen
                                    mt.load_sarcomere_lengths(data_dir / "muscle_sarcomere_lengths.csv"))
     d = tmp_path_factory.mktemp("mm")
     tb.write_muscle_table(full, params, d / "muscle_table.csv", d / "muscle_table.schema.json")
+    (d / "thorax_substitute.json").write_text(json.dumps({"matrix": thorax.matrix.tolist()}))
     masses = ox.body_masses_for_export({n: b.mesh for n, b in extras["target_bones"].items()},
                                        reference_skeleton, extras["com_by_body"]["thorax"])
     ox.write_osim(d / "lss_muscles.osim", full, params, auxiliary_bodies, masses)

@@ -7,7 +7,6 @@ forward run with its energy balance."""
 from __future__ import annotations
 
 import dataclasses
-import json
 import sys
 from pathlib import Path
 
@@ -16,9 +15,6 @@ import pandas as pd
 import pytest
 
 from preprocessing.core.errors import LSSInputError
-from preprocessing.muscle_model import completion as mc
-from preprocessing.muscle_model import musculotendon as mt
-from preprocessing.muscle_model import muscle_table as tb
 from preprocessing.muscle_model.groups import TABLE2_COUNTS
 from sim.bodies.multibody import absolute_mass_matrix, kinematics
 from sim.forces.elements import StepInputs
@@ -31,7 +27,7 @@ from sim.solver import newton as solver
 from sim.studies.forward import ForwardSchedule, inputs_at, reference_state, run_forward
 
 sys.path.insert(0, str(Path(__file__).parents[1] / "preprocessing"))
-from test_muscle_completion import _bbox_transforms  # noqa: E402
+from test_muscle_outputs import model as model_files  # noqa: E402,F401  (the exported model, built once per module)
 
 #: target landmarks used by the IAP geometry (values of the registration stage's landmark table)
 LANDMARKS = "bone,code,x_m,y_m,z_m\npelvis,PS,0.0680,0,-0.1144\nsacrum,APEX,-0.0725,0,-0.1328\nL3,VB_c,0.0004,0,0.1032\n"
@@ -39,19 +35,12 @@ OPTS = solver.SolverOptions(tol_force_N=1e-3)
 
 
 @pytest.fixture(scope="module")
-def files(christophy_geometry, vhp_geometry, tmp_path_factory, data_dir, reference_skeleton, auxiliary_bodies,
-          ta_parameters):
-    T = _bbox_transforms(christophy_geometry, vhp_geometry, reference_skeleton)
-    full, thorax, lref, _ = mc.build_completed_model(christophy_geometry, vhp_geometry, T, reference_skeleton,
-                                                     auxiliary_bodies, ta_parameters)
-    params = mt.compute_parameters(full, lref, mt.MusculotendonSettings.from_mapping({}),
-                                   mt.load_sarcomere_lengths(data_dir / "muscle_sarcomere_lengths.csv"))
-    d = tmp_path_factory.mktemp("active")
-    tb.write_muscle_table(full, params, d / "muscle_table.csv", d / "muscle_table.schema.json")
-    (d / "thorax.json").write_text(json.dumps({"matrix": thorax.matrix.tolist()}))
+def files(model_files, vhp_geometry, christophy_geometry, data_dir):
+    """The test-built muscle table and substitute-thorax transform (tests/preprocessing/test_muscle_outputs.py)."""
+    _, _, d = model_files
     (d / "landmarks.csv").write_text(LANDMARKS)
-    return ActiveInputs(str(vhp_geometry), str(christophy_geometry), str(d / "muscle_table.csv"), str(d / "thorax.json"),
-                        str(d / "landmarks.csv"), str(data_dir / "auxiliary_bodies.csv"),
+    return ActiveInputs(str(vhp_geometry), str(christophy_geometry), str(d / "muscle_table.csv"),
+                        str(d / "thorax_substitute.json"), str(d / "landmarks.csv"), str(data_dir / "auxiliary_bodies.csv"),
                         str(data_dir / "segment_parameters.csv"), str(data_dir / "christophy_reference_bodies.csv"))
 
 
