@@ -51,16 +51,21 @@ def test_opensim_lengths(model):
           f"({max(wrapped, key=wrapped.get)})")
 
 
+def _paths_at_neutral(folder, data_dir):
+    """The exported table's paths on a test body table, wrapping solved at the neutral pose."""
+    table = pd.read_csv(folder / "muscle_table.csv", keep_default_na=False, na_values=[""])
+    mb = table_multibody(table)
+    ps = build_path_set(table, mb, obstacles_from_table(pd.read_csv(data_dir / "auxiliary_bodies.csv"), mb))
+    kin = neutral(mb)
+    return mb, ps, kin, solve_wrapping(ps, kin, None)
+
+
 def test_opensim_wrapped_lengths_vs_knot_strand(model, data_dir):
     """Neutral-pose lengths of the project's knot-strand wrapping (sim.muscles) vs OpenSim's WrapCylinder /
     WrapEllipsoid on the exported model. Unwrapped paths agree to rounding; wrapped ones are reported per
     group (OpenSim does not wrap a segment whose end point lies inside the obstacle, the strand does)."""
     full, _, folder = model
-    table = pd.read_csv(folder / "muscle_table.csv", keep_default_na=False, na_values=[""])
-    mb = table_multibody(table)
-    ps = build_path_set(table, mb, obstacles_from_table(pd.read_csv(data_dir / "auxiliary_bodies.csv"), mb))
-    kin = neutral(mb)
-    ws = solve_wrapping(ps, kin, None)
+    mb, ps, kin, ws = _paths_at_neutral(folder, data_dir)
     ours = evaluate_paths(path_geometry(ps, ws), mb, kin).lengths
     osim = opensim.Model(str(folder / "lss_muscles.osim"))
     state = osim.initSystem()
@@ -89,11 +94,7 @@ def test_opensim_moment_arms_at_five_poses(model, data_dir, tmp_path):
     bounded where no segment end lies inside its obstacle."""
     opensim.Logger.setLevelString("error")
     full, _, folder = model
-    table = pd.read_csv(folder / "muscle_table.csv", keep_default_na=False, na_values=[""])
-    mb = table_multibody(table)
-    ps = build_path_set(table, mb, obstacles_from_table(pd.read_csv(data_dir / "auxiliary_bodies.csv"), mb))
-    kin = neutral(mb)
-    ws = solve_wrapping(ps, kin, None)
+    mb, ps, kin, ws = _paths_at_neutral(folder, data_dir)
     c = 0.5 * (mb.origin_ref[mb.index["L4"]] + mb.origin_ref[mb.index["L5"]]) * np.array([1.0, 0.0, 1.0])
     variant = tmp_path / "posable.osim"
     posable_variant(folder / "lss_muscles.osim", variant, "L45", c, ps, mb)
@@ -118,10 +119,7 @@ def test_export_wrap_objects_match_the_model_obstacles(model, data_dir):
     PathWrap the model's point range, and the cylinder (finite in OpenSim, infinite in the model) covers
     all knots in contact at the neutral pose."""
     full, _, folder = model
-    table = pd.read_csv(folder / "muscle_table.csv", keep_default_na=False, na_values=[""])
-    mb = table_multibody(table)
-    ps = build_path_set(table, mb, obstacles_from_table(pd.read_csv(data_dir / "auxiliary_bodies.csv"), mb))
-    kin = neutral(mb)
+    mb, ps, kin, _ = _paths_at_neutral(folder, data_dir)
     R_WO, p_WO = obstacle_poses(ps, kin)
     osim = opensim.Model(str(folder / "lss_muscles.osim"))
     state = osim.initSystem()
