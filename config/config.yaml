@@ -24,6 +24,10 @@ passive:
   facet_variant: v2_extruded            # v2_extruded | v1_legacy
   sdf_spacing_m: 0.25e-3
   sdf_margin_m: 5.0e-3                  # SDF grid = contact nodes' box + margin
+  follower_path: optimised              # optimised (Patwardhan et al. 1999 method, rule passive_follower_path) | lssbase
+  follower_path_forces_N: [500.0, 1200.0]   # follower loads alone whose segmental rotations are minimised
+  follower_path_bound_mm: 10.0          # largest sagittal shift of a guide particle
+  follower_path_regularisation_deg2_per_mm2: 1.0e-4
   compression_force_N: 1000.0           # isolated L4/5 IDP check
   benchmark_steps: 5
   workers: 2                            # ROM cases in parallel processes

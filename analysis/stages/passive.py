@@ -24,6 +24,8 @@ from sim.model.outputs import write_vtus
 from sim.model.spine import SpineOptions, build_spine_model
 from sim.solver.newton import SolverOptions, assemble, new_workspace, reference_state, solve_static
 from sim.studies.checks import compression_check, follower_idp, segment_moment_checks, verification_table
+from sim.studies.follower_path import (PathOptimisation, optimise_follower_path, path_table, read_follower_shift,
+                                       rotation_table)
 from sim.studies.rom import compare, default_cases, run_rom
 
 log = logging.getLogger(__name__)
@@ -35,17 +37,56 @@ def _geometry(record: str | Path) -> Path:
     return reference_data.vhp_geometry(Path(record).parent)
 
 
-def options_from_config(cfg: dict, sdf_grids: str | Path | None = None) -> tuple[SpineOptions, SolverOptions]:
+def options_from_config(cfg: dict, sdf_grids: str | Path | None = None,
+                        follower_path: str | Path | None = None) -> tuple[SpineOptions, SolverOptions]:
     """Model and solver options from the validated section; ``sdf_grids``: the directory of the
-    signed-distance grids (output of rule passive_sdf_grids)."""
+    signed-distance grids (output of rule passive_sdf_grids); ``follower_path``: the guide table of
+    rule passive_follower_path, required when ``passive.follower_path`` is "optimised" (ignored for
+    "lssbase": the LSSBase.java particles)."""
     so = dataclasses.replace(SpineOptions.from_mapping(cfg), sdf_cache_dir=None if sdf_grids is None else str(sdf_grids))
+    if cfg["follower_path"] == "optimised":
+        if follower_path is None:
+            raise LSSInputError("config/config.yaml", "key 'passive.follower_path' is 'optimised' but no guide table "
+                                "of rule passive_follower_path was given", expected="results/passive/follower_path.csv")
+        so = dataclasses.replace(so, follower_x_shift_mm=read_follower_shift(follower_path))
     return so, SolverOptions.from_mapping(cfg)
+
+
+def path_settings(cfg: dict) -> PathOptimisation:
+    return PathOptimisation(forces_N=tuple(float(f) for f in cfg["follower_path_forces_N"]),
+                            bound_mm=float(cfg["follower_path_bound_mm"]),
+                            regularisation_deg2_per_mm2=float(cfg["follower_path_regularisation_deg2_per_mm2"]))
+
+
+def run_passive_follower_path(record, sdf_grids, cfg: dict, out: dict) -> dict:
+    """Optimise the follower guide particles (sim.studies.follower_path); ``out``: path (guide table),
+    rotations (per level and L1-S1, both paths, each force), record (JSON: objective, history)."""
+    so = dataclasses.replace(SpineOptions.from_mapping(cfg), sdf_cache_dir=str(sdf_grids))
+    opts = SolverOptions.from_mapping(cfg)
+    settings = path_settings(cfg)
+    res = optimise_follower_path(load_passive_spine(_geometry(record)), so, opts, settings)
+    with atomic_path(out["path"]) as tmp:
+        path_table(res.shift_mm).to_csv(tmp, index=False, float_format="%.6g")
+    rot = rotation_table(res)
+    with atomic_path(out["rotations"]) as tmp:
+        rot.to_csv(tmp, index=False, float_format="%.6g")
+    tot = rot[rot.level == "L1-S1"]
+    rec = {"method": "sagittal guide shifts minimising the squared intersegmental and L1-S1 rotations under the "
+                     "follower load alone (Patwardhan et al. 1999, Spine 24:1003)",
+           "settings": dataclasses.asdict(settings), "shift_mm": dict(res.shift_mm),
+           "objective_before_deg2": res.objective_before, "objective_after_deg2": res.objective_after,
+           "L1-S1_flexion_deg": {f"{r.path}@{r.follower_N:g}N": r.flexion_deg for r in tot.itertuples()},
+           "all_converged": bool(all(res.converged.values())), "history": list(res.history),
+           "seconds": round(res.seconds, 1)}
+    write_json(out["record"], rec)
+    log.info("follower path: shifts %s mm; L1-S1 %s", rec["shift_mm"], rec["L1-S1_flexion_deg"])
+    return rec
 
 
 def run_passive_sdf_grids(record, cfg: dict, out_dir) -> None:
     """Build the full model once with the configured facet variant and SDF grid: every grid the
     passive rules need is written to ``out_dir`` (deterministic: same meshes, same values)."""
-    so, _ = options_from_config(cfg, out_dir)
+    so = dataclasses.replace(SpineOptions.from_mapping(cfg), sdf_cache_dir=str(out_dir))
     t0 = time.perf_counter()
     Path(out_dir).mkdir(parents=True, exist_ok=True)
     build_spine_model(load_passive_spine(_geometry(record)), so)
@@ -65,8 +106,8 @@ def select_cases(cfg: dict) -> list:
 
 
 def run_passive_rom(record, sdf_grids, cfg: dict, out: dict, reference_table: str | Path | None = None,
-                  comparison: str | Path | None = None) -> None:
-    so, opts = options_from_config(cfg, sdf_grids)
+                  comparison: str | Path | None = None, follower_path: str | Path | None = None) -> None:
+    so, opts = options_from_config(cfg, sdf_grids, follower_path)
     t0 = time.perf_counter()
     model = build_spine_model(load_passive_spine(_geometry(record)), so)
     ref, rres = reference_state(model, new_workspace(model), opts)
@@ -93,18 +134,31 @@ def run_passive_rom(record, sdf_grids, cfg: dict, out: dict, reference_table: st
     st, _ = solve_static(model, ws, ref, load, opts, lam_start=0.0, lam_end=1.0, raise_on_failure=False)
     Path(out["vtu"]).mkdir(parents=True, exist_ok=True)
     write_vtus(model, assemble(model, ws, st, load, StepInputs(st.load_factor), tangent=False), out["vtu"])
-    full = rom.groupby("case").tail(6)
+    full = rom[rom.moment_Nm == rom.groupby("case").moment_Nm.transform("last")]     # last recorded increment
+    combined = full[full.case.str.startswith("combined_")]
     summary = {"cases": len(cases), "all_converged": bool(rom.converged.all()), "seconds": time.perf_counter() - t0,
                "reference_iterations": rres.iterations,
                "L1-S1_at_full_moment": {r.case: {"flexion_deg": r.flexion_deg, "lateral_bending_deg": r.lateral_bending_deg,
                                                  "axial_rotation_deg": r.axial_rotation_deg, "idp_L45_MPa": r.idp_MPa,
                                                  "facet_force_N": r.facet_force_N, "moment_Nm": r.moment_Nm}
-                                        for r in full[full.level == "L1-S1"].itertuples()}}
+                                        for r in full[full.level == "L1-S1"].itertuples()},
+               # combined modes (Dreischarf et al. 2014 compare L1-L5 rotations and the L4/5 IDP): rotation per
+               # level, L1-L5 and L1-S1 beside the IDP of that level's disc (ranges: L4/5)
+               "combined_cases": {c: {"moment_Nm": float(g.moment_Nm.iloc[0]), "follower_N": float(g.follower_N.iloc[0]),
+                                      "levels": {r.level: {"flexion_deg": r.flexion_deg,
+                                                           "lateral_bending_deg": r.lateral_bending_deg,
+                                                           "axial_rotation_deg": r.axial_rotation_deg,
+                                                           "idp_MPa": r.idp_MPa, "facet_left_N": r.facet_left_N,
+                                                           "facet_right_N": r.facet_right_N}
+                                                 for r in g.itertuples()}}
+                                  for c, g in combined.groupby("case", sort=False)},
+               "follower_path": cfg["follower_path"], "follower_x_shift_mm": dict(so.follower_x_shift_mm)}
     write_json(out["summary"], summary)
 
 
-def run_passive_idp_checks(record, sdf_grids, cfg: dict, out_path, verification_path=None) -> None:
-    so, opts = options_from_config(cfg, sdf_grids)
+def run_passive_idp_checks(record, sdf_grids, cfg: dict, out_path, verification_path=None,
+                           follower_path: str | Path | None = None) -> None:
+    so, opts = options_from_config(cfg, sdf_grids, follower_path)
     data = load_passive_spine(_geometry(record))
     res = {}
     bar = tqdm(total=3, desc="passive checks")
@@ -125,7 +179,8 @@ def run_passive_idp_checks(record, sdf_grids, cfg: dict, out_path, verification_
 
 
 def run_passive_benchmark(record, sdf_grids, cfg: dict, out_path) -> None:
-    so, _ = options_from_config(cfg, sdf_grids)
+    # the benchmark times the model of LSSBase.java (its follower particles), whatever the configured path
+    so = dataclasses.replace(SpineOptions.from_mapping(cfg), sdf_cache_dir=str(sdf_grids))
     res = run_benchmark(_geometry(record), so, steps=int(cfg["benchmark_steps"]))
     write_json(out_path, res)
     for t in res.get("targets", []):

@@ -18,7 +18,9 @@ from pathlib import Path
 import pandas as pd
 from tqdm import tqdm
 
+from analysis.figures.idp_diagnosis import plot_idp_diagnosis
 from analysis.figures.spinebench import plot_scorecard
+from analysis.idp_diagnosis import DiagnosisSettings, diagnose
 from analysis.spinebench import not_applicable_reasons, scorecard, summary_by_category
 from preprocessing.acquisition import reference_data
 from preprocessing.core.errors import LSSInputError
@@ -27,12 +29,13 @@ from preprocessing.passive.passive_model import load_passive_spine
 from preprocessing.spinebench.reader import read_tests
 from sim.model.spine import LEVELS, SpineOptions
 from sim.solver.newton import SolverOptions
+from sim.studies.follower_path import read_follower_shift
 from sim.studies.spinebench import add_simulation, evaluate, plan, run_simulations
 
 log = logging.getLogger(__name__)
 
 SIMULATION_COLUMNS = ("simulation", "levels", "preload", "preload_N", "direction", "station", "level", "flexion_deg",
-                      "lateral_bending_deg", "axial_rotation_deg", "idp_MPa", "facet_left_N", "facet_right_N",
+                      "lateral_bending_deg", "axial_rotation_deg", "idp_MPa", "idp_volume_mean_MPa", "facet_left_N", "facet_right_N",
                       "facet_sum_N", "disc_height_mm", "converged", "iterations", "seconds")
 CITATION = ("SpineBench: F. Ghezelbash, github.com/farghea/SpineBench, CC BY-NC 4.0 (research and education use "
             "with attribution; no commercial use). Each test cites its original study (column source).")
@@ -62,6 +65,7 @@ def simulation_table(sims, results: dict) -> pd.DataFrame:
                              "preload_N": s.preload_N, "direction": s.direction or "", "station": r["station"],
                              "level": lv, "flexion_deg": rot[0], "lateral_bending_deg": rot[1],
                              "axial_rotation_deg": rot[2], "idp_MPa": r["idp_Pa"].get(lv, math.nan) / 1e6,
+                             "idp_volume_mean_MPa": r.get("idp_volume_mean_Pa", {}).get(lv, math.nan) / 1e6,
                              "facet_left_N": fl, "facet_right_N": fr, "facet_sum_N": fl + fr,
                              "disc_height_mm": r["disc_height_m"].get(lv, math.nan) * 1e3,
                              "converged": r["converged"], "iterations": r["iterations"], "seconds": r["seconds"]})
@@ -77,13 +81,16 @@ def follower_diagnosis(sims: pd.DataFrame, forces) -> pd.DataFrame:
 
 
 def summary_page(summary: pd.DataFrame, na_tests: pd.DataFrame, card: pd.DataFrame, record: dict,
-                 diag: pd.DataFrame) -> str:
+                 diag: pd.DataFrame, idp_table: pd.DataFrame | None = None) -> str:
     lines = ["# SpineBench scorecard of the passive model", "", CITATION, "",
              f"{record['tests']} tests, {record['rows']} data rows; {record['simulations']} simulations "
              f"({record['simulation_seconds']:.0f} s, {record['workers']} workers). Model and material parameters "
              "as configured (passive section); nothing is tuned to the scorecard.", "",
              "Facet force = sum of |contact force| over the contact nodes of ONE joint (left or right, per the "
-             "row's side; rows without a side: mean of the two joints).", "",
+             "row's side; rows without a side: mean of the two joints = per joint; 'all facets' rows: the sum). "
+             "simulations.csv and follower_diagnosis.csv give facet_left_N, facet_right_N and facet_sum_N.", "",
+             f"Follower path: {record['follower_path']} (sagittal guide shifts [mm]: "
+             f"{record['follower_x_shift_mm'] or 'none, LSSBase.java particles'}).", "",
              "## Passed / applicable per category", "",
              "  category                   tests pass/appl   rows pass/appl   median |norm. diff.|"]
     for r in summary.itertuples():
@@ -99,6 +106,16 @@ def summary_page(summary: pd.DataFrame, na_tests: pd.DataFrame, card: pd.DataFra
             lines.append(f"  {r.follower_N:>9g} {r.level:<6} {r.flexion_deg:>11.3f} {r.lateral_bending_deg:>13.3f} "
                          f"{r.axial_rotation_deg:>14.3f} {r.facet_left_N:>10.1f} {r.facet_right_N:>10.1f} "
                          f"{r.facet_sum_N:>12.1f}")
+    if idp_table is not None and len(idp_table):
+        v = idp_table.set_index(["case", "quantity"])["value"]
+        qs = ("idp_node_mean", "idp_volume_mean", "idp_central", "np_volume_change", "np_pressure_anterior_half",
+              "np_pressure_posterior_half", "axial_force_disc", "axial_force_facets", "axial_force_ligaments",
+              "cor_minus_np_centroid_ap_mm", "cor_minus_np_centroid_up_mm")
+        cases = [c for c in dict.fromkeys(idp_table["case"]) if c != "reference"]
+        lines += ["", f"## IDP diagnosis, isolated {idp_table['level'].iloc[0]} (measurement, no tuning)", "",
+                  "  " + f"{'quantity':<30}" + "".join(f"{c:>24}" for c in cases)]
+        for q in qs:
+            lines.append("  " + f"{q:<30}" + "".join(f"{v.get((c, q), float('nan')):>24.4g}" for c in cases))
     app = card[card["applicable"]]
     failed_sims = sorted({r for r in app["reason"] if r})
     if failed_sims:
@@ -106,9 +123,12 @@ def summary_page(summary: pd.DataFrame, na_tests: pd.DataFrame, card: pd.DataFra
     return "\n".join(lines) + "\n"
 
 
-def run_spinebench(record: str | Path, sdf_grids: str | Path, passive_cfg: dict, cfg: dict, out: dict) -> dict:
+def run_spinebench(record: str | Path, sdf_grids: str | Path, passive_cfg: dict, cfg: dict, out: dict,
+                   follower_path: str | Path | None = None) -> dict:
     """Read, map, simulate, score; ``out``: scorecard, summary, simulations, not_applicable,
-    follower_diagnosis, figure, page (markdown), record (JSON) paths."""
+    follower_diagnosis, idp_diagnosis (+ idp_diagnosis_figure), figure, page (markdown), record (JSON)
+    paths; ``follower_path``: the guide table of rule passive_follower_path (required when
+    ``passive.follower_path`` is "optimised")."""
     t0 = time.perf_counter()
     root = Path(record).parent / "spinebench"
     tests = select_tests(read_tests(root, tuple(cfg["categories"])), cfg)
@@ -120,6 +140,11 @@ def run_spinebench(record: str | Path, sdf_grids: str | Path, passive_cfg: dict,
         p = dataclasses.replace(p, simulations=add_simulation(p.simulations, LEVELS, "follower", diag_N,
                                                               float(cfg["max_increment_N"])))
     options = dataclasses.replace(SpineOptions.from_mapping(passive_cfg), sdf_cache_dir=str(sdf_grids))
+    if passive_cfg["follower_path"] == "optimised":
+        if follower_path is None:
+            raise LSSInputError("config/config.yaml", "key 'passive.follower_path' is 'optimised' but no guide table "
+                                "of rule passive_follower_path was given", expected="results/passive/follower_path.csv")
+        options = dataclasses.replace(options, follower_x_shift_mm=read_follower_shift(follower_path))
     opts = SolverOptions.from_mapping(passive_cfg)
     data = load_passive_spine(reference_data.vhp_geometry(Path(record).parent))
     bar = tqdm(total=len(p.simulations), desc="SpineBench simulations")
@@ -146,6 +171,12 @@ def run_spinebench(record: str | Path, sdf_grids: str | Path, passive_cfg: dict,
         with atomic_path(out[key]) as tmp:
             df.to_csv(tmp, index=False, float_format="%.6g")
     plot_scorecard(card, out["figure"])
+    # IDP diagnosis of the isolated L4/5 segment (compression alone, + flexion, + extension; no tuning)
+    idp_table, _ = diagnose(data, options, opts, DiagnosisSettings(force_N=float(passive_cfg["compression_force_N"]),
+                                                                 moment_Nm=float(passive_cfg["moment_Nm"])))
+    with atomic_path(out["idp_diagnosis"]) as tmp:
+        idp_table.to_csv(tmp, index=False, float_format="%.6g")
+    plot_idp_diagnosis(idp_table, out["idp_diagnosis_figure"])
     rec = {"tests": len(tests), "rows": len(card), "rows_applicable": int(card["applicable"].sum()),
            "simulations": len(p.simulations), "simulation_seconds": round(sim_seconds, 1),
            "seconds": round(time.perf_counter() - t0, 1), "workers": int(cfg["workers"]),
@@ -153,8 +184,9 @@ def run_spinebench(record: str | Path, sdf_grids: str | Path, passive_cfg: dict,
            "not_converged_simulations": sorted(s.name for s in p.simulations
                                                if not all(r["converged"] for r in results.get(s.key, [])) or
                                                len(results.get(s.key, [])) < len(s.stations)),
-           "by_category": summary.to_dict(orient="records"), "citation": CITATION}
-    write_text(out["page"], summary_page(summary, na_tests, card, rec, diag))
+           "by_category": summary.to_dict(orient="records"), "citation": CITATION,
+           "follower_path": passive_cfg["follower_path"], "follower_x_shift_mm": dict(options.follower_x_shift_mm)}
+    write_text(out["page"], summary_page(summary, na_tests, card, rec, diag, idp_table))
     partial.unlink(missing_ok=True)
     write_json(out["record"], rec)
     log.info("scorecard: %s", "; ".join(f"{r.category} {r.rows_passed}/{r.rows_applicable} rows, "

@@ -7,13 +7,18 @@ LSSBase.java at tag V1.1) and VTU export.
   Δ = R_rel,refᵀ R_rel, decomposed as **Cardan y–x′–z″**: Δ = R_y(flexion) R_x(lateral bending)
   R_z(axial rotation). Signs follow the moment axes of LSSBase.java l. 1000-1068, 1285-1373: flexion +, extension −;
   right lateral bending +, left −; left axial rotation +, right −. ``L1-S1`` (total) uses the L1
-  frame on L1 and on S1.
+  frame on L1 and on S1, ``L1-L5`` the L1 frame on L1 and on L5.
 * **IDP** = mean over all NP nodes of the nodal pressure −σ_m (LSSBase.java at tag V1.1, IDP and facet-force probes). As in ArtiSynth, where
   the NP is its own FEM, each NP node averages −p_e over its adjacent **NP elements only** (with mean
   dilatation σ_m = p_e is constant per element). ``sim.fe.nodal_pressure`` averages over all disc
   elements (NP and AN) and gives a lower value at the NP/AN interface; both are reported.
-* **Facet force** = Σ |f_contact| over the contact nodes (LSSBase.java at tag V1.1, IDP and facet-force probes: sum of magnitudes), plus the
-  magnitude of the resultant.
+  :func:`idp_variants` adds, for the diagnosis of the IDP (analysis.idp_diagnosis), the
+  volume-weighted mean over the NP elements, the pressure of the central NP element and the NP
+  volume change; on a uniform pressure field all definitions agree.
+* **Facet force** = Σ |f_contact| over the contact nodes of ONE joint (LSSBase.java at tag V1.1, IDP and facet-force
+  probes: sum of magnitudes), plus the magnitude of the resultant; ``facet_force_N`` holds one value per
+  joint (``L45l``, ``L45r``), ``facet_force_level_N`` the sum of the two joints of a level
+  (:func:`facet_force_sum`).
 * **Ligament forces**: sum of the spring/strand tensions per ligament [N].
 * **Disc height**: distance between the centroids of the bonded top and bottom node sets [m].
 * **Vertebra origins**: world positions of the dynamic vertebrae's body origins [m].
@@ -37,13 +42,17 @@ def cardan_yxz(R: np.ndarray) -> tuple[float, float, float]:
 
 
 def segment_frames(model: SpineModel) -> dict:
-    """Level -> (upper vertebra, lower vertebra, frame R0) ; plus 'L1-S1'."""
+    """Level -> (upper vertebra, lower vertebra, frame R0); plus 'L1-S1' and 'L1-L5' (the range of the
+    combined loading modes of Dreischarf et al. 2014) when the model has those levels (L1 load frame)."""
     out = {}
     for lv in model.options.levels:
         up, lo = LEVEL_BODIES[lv]
         out[lv] = (up, lo, model.frames[up][1])
-    if "L1" in [LEVEL_BODIES[lv][0] for lv in model.options.levels] and "L51" in model.options.levels:
+    tops = [LEVEL_BODIES[lv][0] for lv in model.options.levels]
+    if "L1" in tops and "L51" in model.options.levels:
         out["L1-S1"] = ("L1", "S1", model.frames["L1"][1])
+    if "L1" in tops and "L45" in model.options.levels:
+        out["L1-L5"] = ("L1", "L5", model.frames["L1"][1])
     return out
 
 
@@ -71,6 +80,42 @@ def idp(model: SpineModel, blk, ev) -> tuple[float, float]:
     own = float(np.mean(s[nodes] / np.maximum(c[nodes], 1)))
     allel = float(np.mean(fe.nodal_pressure(solid, ev.solid, nodes=nodes)))
     return own, allel
+
+
+def central_np_element(solid) -> int:
+    """Index of the NP element whose reference centroid is nearest the volume-weighted NP centroid."""
+    npe = np.flatnonzero(np.asarray(solid.material_index) == 0)
+    cen = np.asarray(solid.X)[np.asarray(solid.conn)[npe]].mean(axis=1)
+    V0 = np.asarray(solid.V0)[npe]
+    c = (cen * V0[:, None]).sum(0) / V0.sum()
+    return int(npe[np.argmin(np.linalg.norm(cen - c, axis=1))])
+
+
+def idp_variants(model: SpineModel, blk, ev) -> dict:
+    """IDP definitions of one disc [Pa, compression +] and the NP volume change [-]:
+
+    * ``node_mean`` — the IDP of :func:`idp` (NP-node mean of the adjacent NP-element pressures);
+    * ``all_elements`` — NP-node mean of ``sim.fe.nodal_pressure`` over all disc elements;
+    * ``volume_mean`` — Σ_e (−p_e) V_e / Σ_e V_e over the NP elements (current volumes V_e = J̄_e V0_e),
+      i.e. K (1 − ΣV/ΣV0·…) for the mean-dilatation NP: the pressure of the mean volume change;
+    * ``central`` — −p_e of the central NP element (:func:`central_np_element`);
+    * ``np_volume_change`` — Σ V_e / Σ V0_e − 1 over the NP elements (negative: compressed)."""
+    solid = blk.solid
+    p = np.asarray(ev.solid.pressure)
+    npe = np.asarray(solid.material_index) == 0
+    V = np.asarray(ev.solid.J_bar)[npe] * np.asarray(solid.V0)[npe]
+    own, allel = idp(model, blk, ev)
+    return {"node_mean": own, "all_elements": allel, "volume_mean": float(np.sum(-p[npe] * V) / np.sum(V)),
+            "central": float(-p[central_np_element(solid)]),
+            "np_volume_change": float(np.sum(V) / np.sum(np.asarray(solid.V0)[npe]) - 1.0)}
+
+
+def facet_force_sum(facet_force_N: dict) -> dict:
+    """Level -> sum of the left and right joint forces of ``facet_force_N`` (keys ``L45l``, ``L45r``)."""
+    out = {}
+    for key, v in facet_force_N.items():
+        out[key[:-1]] = out.get(key[:-1], 0.0) + v
+    return out
 
 
 def facet_forces(blk, ev) -> tuple[float, float]:
@@ -102,9 +147,12 @@ def summarise(model: SpineModel, asm, kin_ref) -> dict:
     for blk, ev in zip(model.blocks, asm.blocks):
         if blk.kind == "disc":
             res["disc_height_m"][blk.level] = disc_height(blk, ev.X)
-            a, b = idp(model, blk, ev)
-            res["idp_Pa"][blk.level] = a
-            res["idp_all_elements_Pa"][blk.level] = b
+            iv = idp_variants(model, blk, ev)
+            res["idp_Pa"][blk.level] = iv["node_mean"]
+            res["idp_all_elements_Pa"][blk.level] = iv["all_elements"]
+            res.setdefault("idp_volume_mean_Pa", {})[blk.level] = iv["volume_mean"]
+            res.setdefault("idp_central_Pa", {})[blk.level] = iv["central"]
+            res.setdefault("np_volume_change", {})[blk.level] = iv["np_volume_change"]
             res["ligament_force_N"].update({f"{blk.level}_{k}": v for k, v in ligament_forces(blk, ev).items()
                                             if k != "CF"})
             res.setdefault("fibre_force_N", {})[blk.level] = ligament_forces(blk, ev).get("CF", 0.0)
@@ -117,6 +165,7 @@ def summarise(model: SpineModel, asm, kin_ref) -> dict:
             res["penetration_max_m"][key] = float(max(0.0, -np.min(d[np.isfinite(d)]))) if np.any(np.isfinite(d)) else 0.0
         elif blk.kind == "ligaments":
             res["ligament_force_N"].update({f"{blk.level}_{k}": v for k, v in ligament_forces(blk, ev).items()})
+    res["facet_force_level_N"] = facet_force_sum(res["facet_force_N"])
     return res
 
 

@@ -12,11 +12,14 @@ static condensation exploits:
 * ``facet Lxy s`` — wedge6 Neo-Hookean cartilage layer, back layer attached to the upper vertebra,
   free front layer in penalty contact with the articular-process SDF of the lower vertebra (LSSBase.java l. 1723-1877).
 * ``ligaments Lxy`` — the 44 two-point UW springs of one level (no free points).
-* ``follower`` — the two follower-load paths through 6 body-fixed particles each (LSSBase.java l. 1000-1068, 1285-1373).
+* ``follower`` — the two follower-load paths through 6 body-fixed particles each (LSSBase.java l. 1000-1068, 1285-1373);
+  ``SpineOptions.follower_x_shift_mm`` moves the guide particles sagittally (the optimised path of
+  sim.studies.follower_path, Patwardhan et al. 1999), empty = the LSSBase.java particles.
 """
 from __future__ import annotations
 
 import logging
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -72,6 +75,9 @@ class SpineOptions:
     gravity: bool = True
     volumetric: str = "mean_dilatation"
     kernels: str = "compiled"                     # element kernels: "compiled" (numba) | "numpy" (reference)
+    #: sagittal (world x) shift [mm] of the follower guide particles per vertebra, both sides alike,
+    #: ((vertebra, shift), ...); empty: the LSSBase.java particles (FOLLOWER_POINTS_MM)
+    follower_x_shift_mm: tuple = ()
 
     @classmethod
     def from_mapping(cls, cfg) -> "SpineOptions":
@@ -196,6 +202,50 @@ def make_block(mb: Multibody, name, kind, level, X0, body, free, n_fe, solid, st
                  mass, damping, beta, tuple(dyn), att_dyn, slot, tuple(elements), info, plan, pattern)
 
 
+def follower_points_mm(shift_mm=()) -> dict:
+    """Follower guide particles (x, ±y, z) [mm] per vertebra: FOLLOWER_POINTS_MM with the sagittal
+    shifts ``shift_mm`` ((vertebra, Δx [mm]), ...; a vertebra not named keeps its LSSBase.java particle)."""
+    shift = dict(shift_mm)
+    unknown = sorted(set(shift) - set(FOLLOWER_POINTS_MM))
+    if unknown:
+        raise ValueError(f"follower shift of unknown vertebra(e) {unknown}, expected some of {VERTEBRAE}")
+    return {v: (x + float(shift.get(v, 0.0)), y, z) for v, (x, y, z) in FOLLOWER_POINTS_MM.items()}
+
+
+def follower_block(mb: Multibody, verts, points_mm: dict, gravity: bool, kernels: str) -> Block:
+    """The follower block: two constant-tension paths (left +y, right −y) through the guide particles
+    ``points_mm`` of the vertebrae ``verts`` (top to bottom), half the follower force each."""
+    pts, body = [], []
+    for sgn in (+1.0, -1.0):                               # left, right
+        for v in verts:
+            x, y, z = points_mm[v]
+            pts.append(np.array([x, sgn * y, z]) * 1e-3)
+            body.append(VERTEBRAE.index(v))
+    m = len(verts)
+    idx = np.array([np.arange(m), np.arange(m, 2 * m)], np.int64)
+    X0 = np.array(pts)
+    return make_block(mb, "follower", "follower", None, X0, np.array(body), [], 0, None,
+                      (StrandSet("FL", idx, ConstantTension(np.array([0.5, 0.5]))),), None,
+                      np.zeros(2 * m), np.zeros(2 * m), 0.0, {"vertebrae": tuple(verts)}, gravity=gravity,
+                      strand_element=FollowerPath, kernels=kernels)
+
+
+def with_follower_shift(model: "SpineModel", shift_mm) -> "SpineModel":
+    """A new model whose follower block runs through the guide particles shifted by ``shift_mm``
+    ((vertebra, Δx [mm]), ...), everything else shared with ``model`` (the follower block has no free
+    points and no stiffness at zero force, so states and the reference state of ``model`` stay
+    valid). The multibody's ``FL_*`` marker frames (used by no force) keep the positions of ``model``."""
+    blk = next((i for i, b in enumerate(model.blocks) if b.kind == "follower"), None)
+    if blk is None:
+        raise ValueError("the model has no follower block (SpineOptions.follower = False)")
+    old = model.blocks[blk]
+    new = follower_block(model.mb, old.info["vertebrae"], follower_points_mm(shift_mm), model.options.gravity,
+                         model.options.kernels)
+    blocks = model.blocks[:blk] + (new,) + model.blocks[blk + 1:]
+    return dataclasses.replace(model, blocks=blocks,
+                               options=dataclasses.replace(model.options, follower_x_shift_mm=tuple(shift_mm)))
+
+
 def _point_dofs(points) -> np.ndarray:
     return (3 * np.asarray(points, np.int64)[:, None] + np.arange(3)).ravel()
 
@@ -243,10 +293,11 @@ def build_spine_model(data, options: SpineOptions = SpineOptions()) -> SpineMode
     props = {v: mass_properties(data.vertebrae[v].whole, data.vertebrae[v].body) for v in VERTEBRAE}
     table = vertebra_bodies(props, options.dynamic)
     verts_fl = [v for v in VERTEBRAE if any(v in LEVEL_BODIES[lv] for lv in levels)] if options.follower else []
+    fpoints = follower_points_mm(options.follower_x_shift_mm)
     pframes = []
     for sgn, side in ((+1.0, "l"), (-1.0, "r")):
         for v in verts_fl:
-            x, y, z = FOLLOWER_POINTS_MM[v]
+            x, y, z = fpoints[v]
             if v in options.dynamic:
                 pframes.append(PointFrame(f"FL_{v}_{side}", v, tuple(np.array([x, sgn * y, z]) * 1e-3)))
     for v in FRAME_AXES:
@@ -353,20 +404,7 @@ def build_spine_model(data, options: SpineOptions = SpineOptions()) -> SpineMode
                                         strands, None, np.zeros(npts), np.zeros(npts), 0.0, {}, gravity=G,
                                         kernels=options.kernels))
     if options.follower:
-        verts = verts_fl
-        pts, body = [], []
-        for sgn in (+1.0, -1.0):                               # left, right
-            for v in verts:
-                x, y, z = FOLLOWER_POINTS_MM[v]
-                pts.append(np.array([x, sgn * y, z]) * 1e-3)
-                body.append(VERTEBRAE.index(v))
-        m = len(verts)
-        idx = np.array([np.arange(m), np.arange(m, 2 * m)], np.int64)
-        X0 = np.array(pts)
-        blocks.append(make_block(mb, "follower", "follower", None, X0, np.array(body), [], 0, None,
-                                    (StrandSet("FL", idx, ConstantTension(np.array([0.5, 0.5]))),), None,
-                                    np.zeros(2 * m), np.zeros(2 * m), 0.0, {"vertebrae": tuple(verts)}, gravity=G,
-                                    strand_element=FollowerPath, kernels=options.kernels))
+        blocks.append(follower_block(mb, verts_fl, fpoints, G, options.kernels))
     frames = {}
     for v, (ax, az) in FRAME_AXES.items():
         Xa = np.asarray(ax, float); Xa /= np.linalg.norm(Xa)

@@ -6,12 +6,15 @@ Every case starts from the reference (settled) state. With a follower load the F
 sim.model.outputs). One row per (case, moment increment, level) in ``rom.csv``:
 
 case, moment_Nm (applied magnitude at that increment, ≥ 0), follower_N, direction, level
-(L12 … L51, L1-S1), flexion_deg, lateral_bending_deg, axial_rotation_deg, idp_MPa (disc of that level;
-L1-S1: L4/5), facet_force_N (Σ|f| of the level's left + right facet; L1-S1: all facets),
-ligament_force_N (Σ tension of the level's ligaments ALL, PLL, LF, ISL, SSL, ITL, CL; L1-S1: all levels),
-fibre_force_N (Σ tension of the level's annulus fibres; L1-S1: all), disc_height_mm (centroid distance
-of the bonded end-plate node sets; L1-S1: empty), converged, iterations (Newton iterations of that
-increment), seconds (wall time of that increment).
+(L12 … L51, L1-S1, L1-L5), flexion_deg, lateral_bending_deg, axial_rotation_deg, idp_MPa (disc of that
+level; L1-S1 and L1-L5: L4/5; the NP-node mean, sim.model.outputs), idp_volume_mean_MPa (the volume-weighted
+mean over the NP elements, same discs; for the IDP diagnosis), facet_force_N (Σ|f| of the level's left + right joint, i.e. the SUM of
+the two joints; L1-S1: all facets; L1-L5: the facets of L1/2 … L4/5), facet_left_N / facet_right_N
+(the same per joint; L1-S1 / L1-L5: summed over the levels), ligament_force_N (Σ tension of the
+level's ligaments ALL, PLL, LF, ISL, SSL, ITL, CL; ranges: their levels), fibre_force_N (Σ tension of
+the level's annulus fibres; ranges: their levels), disc_height_mm (centroid distance of the bonded
+end-plate node sets; ranges: empty), converged, iterations (Newton iterations of that increment),
+seconds (wall time of that increment).
 """
 from __future__ import annotations
 
@@ -35,7 +38,7 @@ from sim.solver.newton import SolverOptions, State, assemble, new_workspace, sol
 log = logging.getLogger(__name__)
 
 COLUMNS = ("case", "moment_Nm", "follower_N", "direction", "level", "flexion_deg", "lateral_bending_deg",
-           "axial_rotation_deg", "idp_MPa", "facet_force_N", "ligament_force_N", "fibre_force_N", "disc_height_mm",
+           "axial_rotation_deg", "idp_MPa", "idp_volume_mean_MPa", "facet_force_N", "facet_left_N", "facet_right_N", "ligament_force_N", "fibre_force_N", "disc_height_mm",
            "converged", "iterations", "seconds")
 DIRECTIONS = ("flexion", "extension", "left_lateral_bending", "right_lateral_bending", "left_axial_rotation",
               "right_axial_rotation")
@@ -106,19 +109,28 @@ def _rows(model, ws, st, case, moment, load, kin_ref, converged, iterations, sec
     for key, v in s["ligament_force_N"].items():
         lv = key.split("_", 1)[0]
         lig[lv] = lig.get(lv, 0.0) + v
+    ranges = {"L1-S1": ("L12", "L23", "L34", "L45", "L51"), "L1-L5": ("L12", "L23", "L34", "L45")}
+    ff = s["facet_force_N"]
     for level, (fe_, lb, ar) in s["rotation_deg"].items():
-        if level == "L1-S1":
+        if level in ranges:
+            lvs = ranges[level]
             idp = s["idp_Pa"].get("L45", np.nan)
-            ff = sum(s["facet_force_N"].values())
-            lf, cf, h = sum(lig.values()), sum(s.get("fibre_force_N", {}).values()), np.nan
+            idpv = s.get("idp_volume_mean_Pa", {}).get("L45", np.nan)
+            fl = sum(ff.get(f"{lv}l", 0.0) for lv in lvs)
+            fr = sum(ff.get(f"{lv}r", 0.0) for lv in lvs)
+            lf = sum(lig.get(lv, 0.0) for lv in lvs)
+            cf, h = sum(s.get("fibre_force_N", {}).get(lv, 0.0) for lv in lvs), np.nan
         else:
             idp = s["idp_Pa"].get(level, np.nan)
-            ff = s["facet_force_N"].get(f"{level}l", 0.0) + s["facet_force_N"].get(f"{level}r", 0.0)
+            idpv = s.get("idp_volume_mean_Pa", {}).get(level, np.nan)
+            fl, fr = ff.get(f"{level}l", 0.0), ff.get(f"{level}r", 0.0)
             lf, cf = lig.get(level, 0.0), s.get("fibre_force_N", {}).get(level, 0.0)
             h = s["disc_height_m"].get(level, np.nan) * 1e3
         out.append({"case": case.name, "moment_Nm": round(float(moment), 6), "follower_N": case.follower_N,
                     "direction": case.direction, "level": level, "flexion_deg": fe_, "lateral_bending_deg": lb,
-                    "axial_rotation_deg": ar, "idp_MPa": idp / 1e6, "facet_force_N": ff, "ligament_force_N": lf,
+                    "axial_rotation_deg": ar, "idp_MPa": idp / 1e6, "idp_volume_mean_MPa": idpv / 1e6,
+                    "facet_force_N": fl + fr, "facet_left_N": fl,
+                    "facet_right_N": fr, "ligament_force_N": lf,
                     "fibre_force_N": cf, "disc_height_mm": h, "converged": bool(converged),
                     "iterations": int(iterations), "seconds": float(seconds)})
     return out

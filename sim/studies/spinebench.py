@@ -504,7 +504,8 @@ def _record(model, ws, st, load, kin_ref, sim, station, converged, iterations, s
     facet = {lv: (s["facet_force_N"].get(f"{lv}l", 0.0), s["facet_force_N"].get(f"{lv}r", 0.0)) for lv in sim.levels}
     return {"simulation": sim.name, "station": float(station), "converged": bool(converged),
             "iterations": int(iterations), "seconds": float(seconds), "rotation_rad": rot,
-            "idp_Pa": dict(s["idp_Pa"]), "facet_N": facet, "disc_height_m": dict(s["disc_height_m"])}
+            "idp_Pa": dict(s["idp_Pa"]), "idp_volume_mean_Pa": dict(s["idp_volume_mean_Pa"]), "facet_N": facet,
+            "disc_height_m": dict(s["disc_height_m"])}
 
 
 def run_simulation(data, options: SpineOptions, opts: SolverOptions, sim: Simulation) -> list[dict]:

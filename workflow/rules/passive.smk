@@ -9,6 +9,11 @@ PASSIVE_SDF = f"{PASSIVE_DIR}/sdf_grids"
 # comparison rom_comparison.csv becomes one of its outputs.
 PASSIVE_REFERENCE = project_path("data/passive_rom_reference.csv")
 PASSIVE_HAS_REFERENCE = Path(PASSIVE_REFERENCE).is_file()
+# Follower guide particles: the optimised table of rule passive_follower_path (passive.follower_path =
+# optimised, the in vitro method) is an input of every rule that applies a follower load; "lssbase" keeps
+# the LSSBase.java particles and needs no table.
+PASSIVE_FOLLOWER_PATH = f"{PASSIVE_DIR}/follower_path.csv"
+PASSIVE_FOLLOWER_INPUT = [PASSIVE_FOLLOWER_PATH] if PASSIVE_CFG["follower_path"] == "optimised" else []
 
 
 rule passive_sdf_grids:
@@ -32,10 +37,35 @@ rule passive_sdf_grids:
         "../scripts/passive_sdf.py"
 
 
+rule passive_follower_path:
+    """Sagittal positions of the follower guide particles for which the follower load alone barely
+    rotates the segments (Patwardhan et al. 1999; sim/studies/follower_path.py; a few minutes)."""
+    input:
+        record=REFERENCE_RECORD,
+        grids=PASSIVE_SDF,
+    output:
+        path=PASSIVE_FOLLOWER_PATH,
+        rotations=f"{PASSIVE_DIR}/follower_path_rotations.csv",
+        record=f"{PASSIVE_DIR}/follower_path.json",
+    params:
+        cfg=PASSIVE_CFG,
+    log:
+        "logs/passive/passive_follower_path.log",
+    benchmark:
+        "benchmarks/passive_follower_path.tsv"
+    resources:
+        mem_mb=2000,
+    conda:
+        "../envs/lss-hybrid.yaml"
+    script:
+        "../scripts/passive_follower_path.py"
+
+
 rule passive_rom:
     input:
         record=REFERENCE_RECORD,
         grids=PASSIVE_SDF,
+        follower_path=PASSIVE_FOLLOWER_INPUT,
         reference_table=[PASSIVE_REFERENCE] if PASSIVE_HAS_REFERENCE else [],
     output:
         rom=f"{PASSIVE_DIR}/rom.csv",
@@ -64,6 +94,7 @@ rule passive_idp_checks:
     input:
         record=REFERENCE_RECORD,
         grids=PASSIVE_SDF,
+        follower_path=PASSIVE_FOLLOWER_INPUT,
     output:
         checks=f"{PASSIVE_DIR}/idp_checks.json",
         verification=f"{PASSIVE_DIR}/verification.csv",

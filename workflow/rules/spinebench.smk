@@ -11,12 +11,15 @@ rule spinebench:
     input:
         record=REFERENCE_RECORD,
         grids=PASSIVE_SDF,
+        follower_path=PASSIVE_FOLLOWER_INPUT,      # passive.follower_path = optimised: the guide table
     output:
         scorecard=f"{SPINEBENCH_DIR}/scorecard.csv",
         summary=f"{SPINEBENCH_DIR}/summary_by_category.csv",
         simulations=f"{SPINEBENCH_DIR}/simulations.csv",
         not_applicable=f"{SPINEBENCH_DIR}/not_applicable.csv",
         follower_diagnosis=f"{SPINEBENCH_DIR}/follower_diagnosis.csv",
+        idp_diagnosis=f"{SPINEBENCH_DIR}/idp_diagnosis.csv",
+        idp_diagnosis_figure=f"{SPINEBENCH_DIR}/idp_diagnosis.png",
         figure=f"{SPINEBENCH_DIR}/spinebench.png",
         page=f"{SPINEBENCH_DIR}/scorecard_summary.md",
         record=f"{SPINEBENCH_DIR}/spinebench.json",

@@ -115,6 +115,32 @@ properties:
     description: >
       the signed-distance grid covers the facet's contact nodes plus this margin (in the lower
       vertebra's frame); beyond it the field is continued linearly
+  follower_path:
+    enum: [optimised, lssbase]
+    default: optimised
+    description: >
+      guide particles of the follower load: "optimised" = the sagittal positions of rule
+      passive_follower_path (the in vitro method of Patwardhan et al. 1999, Spine 24:1003: the
+      follower load alone produces minimal segmental rotation; sim/studies/follower_path.py) or
+      "lssbase" = the particles of LSSBase.java (l. 1016-1027) unchanged
+  follower_path_forces_N:
+    type: array
+    minItems: 1
+    items: {type: number, exclusiveMinimum: 0, maximum: 3000}
+    default: [500.0, 1200.0]
+    description: follower loads alone whose squared intersegmental sagittal rotations are minimised
+  follower_path_bound_mm:
+    type: number
+    exclusiveMinimum: 0
+    maximum: 30
+    default: 10.0
+    description: largest sagittal shift of a guide particle from its LSSBase.java position
+  follower_path_regularisation_deg2_per_mm2:
+    type: number
+    minimum: 0
+    maximum: 1
+    default: 1.0e-4
+    description: Tikhonov weight on the squared shifts (chooses the smallest shifts among near-equal optima)
   compression_force_N:
     type: number
     exclusiveMinimum: 0
