@@ -26,6 +26,10 @@ passive:
   facet_variant: v2_extruded            # v2_extruded | v1_legacy
   sdf_spacing_m: 0.5e-3                 # test: coarser contact grids (8x fewer points)
   sdf_margin_m: 5.0e-3                  # SDF grid = contact nodes' box + margin
+  follower_path: lssbase                # test: the LSSBase.java particles (no optimisation run, ~15 min)
+  follower_path_forces_N: [500.0, 1200.0]
+  follower_path_bound_mm: 10.0
+  follower_path_regularisation_deg2_per_mm2: 1.0e-4
   compression_force_N: 1000.0           # isolated L4/5 IDP check
   benchmark_steps: 2                    # test (schema minimum)
   workers: 2                            # ROM cases in parallel processes

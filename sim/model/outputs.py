@@ -96,8 +96,8 @@ def idp_variants(model: SpineModel, blk, ev) -> dict:
 
     * ``node_mean`` — the IDP of :func:`idp` (NP-node mean of the adjacent NP-element pressures);
     * ``all_elements`` — NP-node mean of ``sim.fe.nodal_pressure`` over all disc elements;
-    * ``volume_mean`` — Σ_e (−p_e) V_e / Σ_e V_e over the NP elements (current volumes V_e = J̄_e V0_e),
-      i.e. K (1 − ΣV/ΣV0·…) for the mean-dilatation NP: the pressure of the mean volume change;
+    * ``volume_mean`` — Σ_e (−p_e) V_e / Σ_e V_e over the NP elements (current volumes V_e = J̄_e V0_e);
+      with the mean-dilatation NP (−p_e = K (1 − J̄_e)) it follows the NP volume loss;
     * ``central`` — −p_e of the central NP element (:func:`central_np_element`);
     * ``np_volume_change`` — Σ V_e / Σ V0_e − 1 over the NP elements (negative: compressed)."""
     solid = blk.solid
