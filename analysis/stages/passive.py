@@ -71,7 +71,7 @@ def run_passive_follower_path(record, sdf_grids, cfg: dict, out: dict) -> dict:
     with atomic_path(out["rotations"]) as tmp:
         rot.to_csv(tmp, index=False, float_format="%.6g")
     tot = rot[rot.level == "L1-S1"]
-    rec = {"method": "sagittal guide shifts minimising the squared intersegmental and L1-S1 rotations under the "
+    rec = {"method": "sagittal guide shifts minimising the squared intersegmental rotations under the "
                      "follower load alone (Patwardhan et al. 1999, Spine 24:1003)",
            "settings": dataclasses.asdict(settings), "shift_mm": dict(res.shift_mm),
            "objective_before_deg2": res.objective_before, "objective_after_deg2": res.objective_after,
