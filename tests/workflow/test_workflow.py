@@ -13,7 +13,7 @@ SNAKEMAKE = Path(sys.executable).with_name("snakemake")
 
 EXPECTED_RULES = {
     "reference_data", "inventory", "skeleton_views",
-    "passive_sdf_grids", "passive_rom", "passive_idp_checks", "passive_benchmark",
+    "passive_sdf_grids", "passive_follower_path", "passive_rom", "passive_idp_checks", "passive_benchmark",
     "landmarks", "landmark_repeatability", "affine_registration", "surface_projection",
     "muscle_completion", "musculotendon_parameters", "osim_export",
     "synthetic_mocap", "abdominal_reference_curves", "abdominal_fit",
