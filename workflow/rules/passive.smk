@@ -14,6 +14,10 @@ PASSIVE_HAS_REFERENCE = Path(PASSIVE_REFERENCE).is_file()
 # the LSSBase.java particles and needs no table.
 PASSIVE_FOLLOWER_PATH = f"{PASSIVE_DIR}/follower_path.csv"
 PASSIVE_FOLLOWER_INPUT = [PASSIVE_FOLLOWER_PATH] if PASSIVE_CFG["follower_path"] == "optimised" else []
+# the optimisation depends on the model, solver and follower-path keys only (not on the ROM cases, moments, ...)
+PASSIVE_FOLLOWER_KEYS = ("facet_variant", "contact_stiffness_Pa_per_m", "sdf_spacing_m", "sdf_margin_m", "kernels",
+                         "tol_force_N", "max_iterations", "load_steps", "min_step", "refactor_ratio", "factorisation",
+                         "follower_path_forces_N", "follower_path_bound_mm", "follower_path_regularisation_deg2_per_mm2")
 
 
 rule passive_sdf_grids:
@@ -48,7 +52,7 @@ rule passive_follower_path:
         rotations=f"{PASSIVE_DIR}/follower_path_rotations.csv",
         record=f"{PASSIVE_DIR}/follower_path.json",
     params:
-        cfg=PASSIVE_CFG,
+        cfg={k: PASSIVE_CFG[k] for k in PASSIVE_FOLLOWER_KEYS},
     log:
         "logs/passive/passive_follower_path.log",
     benchmark:
