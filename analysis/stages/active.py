@@ -21,7 +21,6 @@ from analysis import opensim_check
 from analysis.figures.active import plot_forward
 from analysis.figures.moment_arms import moment_arm_figure
 from analysis.figures.muscle_curves import plot_muscle_curves
-from analysis.stages.passive import options_from_config as passive_options
 from preprocessing.acquisition import reference_data
 from preprocessing.core.fileio import atomic_path, write_json
 from preprocessing.muscle_model.auxiliary_bodies import load_auxiliary_bodies
@@ -33,7 +32,8 @@ from sim.bodies.active_bodies import SUBSTITUTE_NOTE, body_summary
 from sim.bodies.multibody import kinematics
 from sim.muscles.moment_arms import COLUMNS as MOMENT_ARM_COLUMNS, METHODS, MomentArmOptions, pose_sweep
 from sim.model.active import ActiveInputs, ActiveModel, load_active_model, options_from_config
-from sim.solver.newton import new_workspace, initial_state
+from sim.model.spine import SpineOptions
+from sim.solver.newton import SolverOptions, initial_state, new_workspace
 from sim.studies.forward import ForwardSchedule, reference_state, run_forward
 
 log = logging.getLogger(__name__)
@@ -190,7 +190,9 @@ def write_active_osim(model: ActiveModel, files: dict, path) -> None:
 def run_active_model(record, sdf_grids, files: dict, ap_fit, cfg: dict, passive_cfg: dict, muscle_cfg: dict,
                      out: dict) -> None:
     t0 = time.perf_counter()
-    so, opts = passive_options(passive_cfg, sdf_grids)
+    # the passive parts and the solver as configured in `passive:` (the active model has no follower load)
+    so = dataclasses.replace(SpineOptions.from_mapping(passive_cfg), sdf_cache_dir=str(sdf_grids), follower=False)
+    opts = SolverOptions.from_mapping(passive_cfg)
     options = options_from_config(cfg, float(muscle_cfg["specific_tension_N_per_cm2"]))
     model = load_active_model(inputs_from_files(record, files, ap_fit if cfg["ap_coefficients"] == "fitted" else None),
                               so, options)
