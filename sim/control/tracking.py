@@ -279,7 +279,7 @@ def solve_qp(Q: np.ndarray, p: np.ndarray, lb: np.ndarray, ub: np.ndarray, contr
             prob.warm_start(x=np.asarray(warm_x, float), y=np.asarray(warm_y, float))
         else:
             prob.warm_start(x=np.asarray(warm_x, float))
-    res = prob.solve()
+    res = prob.solve(raise_error=False)          # a failed solve is reported in the status, as in ArtiSynth
     status = str(res.info.status)
     x = res.x if res.x is not None and np.all(np.isfinite(res.x)) else (
         np.zeros(n) if warm_x is None else np.asarray(warm_x, float))
