@@ -151,15 +151,15 @@ def test_lumbar_targets_follow_the_segmental_rhythm():
     bodies.append(mbm.Body("thorax", "welded", np.array([0.0, 0.0, 0.12]), mass=30.0,
                            com_ref=np.array([0.0, 0.0, 0.3]), inertia=np.eye(3), parent="L1"))
     mb = mbm.build_multibody(bodies, gravity=np.zeros(3))
-    spec = LumbarTargets()
-    frames = spec.frames(mb)
+    lumbar = LumbarTargets()
+    frames = lumbar.frames(mb)
     assert [f.name for f in frames] == ["thorax", "L2", "L3", "L4", "L5"]
     assert frames[0].components == ("vx", "wx", "wy", "wz") and frames[1].components == ("wx", "wy", "wz")
     assert frames[0].weight == pytest.approx(15 * frames[1].weight)
     kin = kinematics(mb, mb.model.createData(), mb.neutral())
     ref = reference_poses(mb, kin, frames)
     theta = np.radians([0.0, 30.0, 0.0])
-    poses = spec.poses(frames, ref, theta)
+    poses = lumbar.poses(frames, ref, theta)
     assert np.allclose(poses["thorax"].p_WT, [-0.015, 0.0, 0.1])       # the origin is the centre of rotation
     assert np.allclose(pin.log3(poses["thorax"].R_WT), theta)
     assert np.allclose(pin.log3(poses["L4"].R_WT), 0.214 * theta)
