@@ -13,7 +13,7 @@ from scipy.optimize import lsq_linear
 from _control_helpers import Plant, rotational_plant  # tests/sim helper module
 from sim.bodies import multibody as mbm
 from sim.bodies.multibody import apply_increment, kinematics
-from sim.control.targets import (LumbarTargets, SegmentalRhythm, TargetFrame, TargetPose, rotated_pose,
+from sim.control.targets import (AngleTrajectory, LumbarTargets, SegmentalRhythm, TargetFrame, TargetPose, rotated_pose,
                                  reference_poses, source_pose, sub_weights_for)
 from sim.control.tracking import (MotionTerm, TrackingController, assemble_qp, control_step, damping_scale,
                                   motion_term, new_controller_state, pose_error, regularisation_scale, solve_qp,
@@ -246,3 +246,18 @@ def test_bounds_regularisation_and_damping():
     sr, sd = 0.667 / 2, 0.3e-4 / 2 / 0.01 ** 2
     assert dd[0, 0] / d0[0, 0] == pytest.approx((a + sr) / (a + sr + sd), rel=1e-9)
     assert np.abs(dd).max() < np.abs(d0).max()
+
+
+def test_angle_trajectory_and_input_checks():
+    """θ(t) is piecewise linear and constant beyond its ends; a target on a fixed body, wrong bound sizes and
+    unknown options are refused."""
+    traj = AngleTrajectory(np.array([0.0, 1.0]), np.radians([[0.0, 0.0, 0.0], [0.0, 30.0, 0.0]]))
+    assert np.allclose(traj(0.25), np.radians([0.0, 7.5, 0.0])) and np.allclose(traj(2.0), np.radians([0, 30, 0]))
+    model = rotational_plant()
+    kin = kinematics(model.mb, model.mb.model.createData(), model.mb.neutral())
+    with pytest.raises(ValueError, match="fixed"):
+        source_jacobian(model.mb, kin, TargetFrame("G", "G", np.zeros(3)))
+    with pytest.raises(ValueError):
+        TrackingController((_dummy_target(),), 2, lower=(0.0, 0.0, 0.0))
+    with pytest.raises(ValueError):
+        TrackingController((_dummy_target(),), 2, frame_error="body")
