@@ -15,25 +15,7 @@ from sim.bodies import multibody as mbm
 from sim.forces.elements import Context, ElementResult
 from sim.model.spine import SpineModel, SpineOptions
 
-
-@dataclass(frozen=True, eq=False)
-class OriginSpring:
-    """W = −k (p − p0) on a body's frame origin."""
-
-    body: int
-    k: float
-    p0: np.ndarray
-    name: str = "origin spring"
-
-    def evaluate(self, ctx: Context, tangent: bool = True) -> ElementResult:
-        n = ctx.mb.n_bodies
-        i = ctx.mb.dof_of_body[self.body]
-        d = ctx.kin.p_WB[self.body] - self.p0
-        W = np.zeros(6 * n)
-        W[6 * i:6 * i + 3] = -self.k * d
-        K = np.zeros((6 * n, 6 * n))
-        K[6 * i:6 * i + 3, 6 * i:6 * i + 3] = self.k * np.eye(3)
-        return ElementResult(energy=0.5 * self.k * float(d @ d), W=W, Kbb=K if tangent else None)
+from _helpers import OriginSpring  # noqa: F401  (tests/sim helper module; re-exported for the controller tests)
 
 
 @dataclass(frozen=True, eq=False)

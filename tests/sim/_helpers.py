@@ -1,7 +1,11 @@
-"""Helpers of the sim tests: the L4/5 segment options, and facets pushed into contact with their articular process."""
+"""Helpers of the sim tests: the L4/5 segment options, facets pushed into contact with their articular process,
+a linear spring on a body origin (a body force element with a potential)."""
+from dataclasses import dataclass
+
 import numpy as np
 
 from sim.bodies.multibody import kinematics
+from sim.forces.elements import Context, ElementResult
 from sim.model.spine import SpineOptions
 from sim.solver import newton as solver
 
@@ -27,3 +31,23 @@ def push_facets_into_contact(model, st, depth):
         u[i][pos] -= (d + depth)[:, None] * (g @ R.T)
     assert any(blk.contact is not None for blk in model.blocks), "model without facet contact"
     return st.replace(u=tuple(u))
+
+
+@dataclass(frozen=True, eq=False)
+class OriginSpring:
+    """W = −k (p − p0) on a body's frame origin."""
+
+    body: int
+    k: float
+    p0: np.ndarray
+    name: str = "spring"
+
+    def evaluate(self, ctx: Context, tangent: bool = True) -> ElementResult:
+        n = ctx.mb.n_bodies
+        i = ctx.mb.dof_of_body[self.body]
+        d = ctx.kin.p_WB[self.body] - self.p0
+        W = np.zeros(6 * n)
+        W[6 * i:6 * i + 3] = -self.k * d
+        K = np.zeros((6 * n, 6 * n))
+        K[6 * i:6 * i + 3, 6 * i:6 * i + 3] = self.k * np.eye(3)
+        return ElementResult(energy=0.5 * self.k * float(d @ d), W=W, Kbb=K if tangent else None)

@@ -10,7 +10,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from _helpers import push_facets_into_contact  # tests/sim helper module
+from _helpers import OriginSpring, push_facets_into_contact  # tests/sim helper module
 from sim.bodies import multibody as mbm
 from sim.bodies.multibody import kinematics, skew
 from sim.forces.elements import Context, ElementResult, StepInputs
@@ -20,26 +20,6 @@ from sim.model.spine import SpineModel, SpineOptions, make_block
 from sim.solver import newton as solver
 
 RNG = np.random.default_rng(11)
-
-
-@dataclass(frozen=True, eq=False)
-class OriginSpring:
-    """Linear translational spring on a body's frame origin: W = −k (p − p0)."""
-
-    body: int
-    k: float
-    p0: np.ndarray
-    name: str = "spring"
-
-    def evaluate(self, ctx: Context, tangent: bool = True) -> ElementResult:
-        n = ctx.mb.n_bodies
-        i = ctx.mb.dof_of_body[self.body]
-        d = ctx.kin.p_WB[self.body] - self.p0
-        W = np.zeros(6 * n)
-        W[6 * i:6 * i + 3] = -self.k * d
-        K = np.zeros((6 * n, 6 * n))
-        K[6 * i:6 * i + 3, 6 * i:6 * i + 3] = self.k * np.eye(3)
-        return ElementResult(energy=0.5 * self.k * float(d @ d), W=W, Kbb=K if tangent else None)
 
 
 @dataclass(frozen=True, eq=False)
