@@ -308,13 +308,15 @@ def _restore(cs: ControllerState, saved: tuple) -> None:
 def run_load_case(model, ws: Workspace, reference: State, spec: LoadCaseSpec, procedure: Procedure,
                   controller: TrackingController, opts: SolverOptions = SolverOptions(), progress=None, *,
                   targets: LumbarTargets = LumbarTargets(), shoulder_ref: np.ndarray | None = None,
-                  wrapping: Callable = update_wrapping) -> LoadCaseRecord:
+                  wrapping: Callable = update_wrapping, observe: Callable | None = None) -> LoadCaseRecord:
     """One load case from the reference state (module docstring). ``model``: an
     :class:`sim.model.active.ActiveModel` (or any object with ``spine``, ``wrap0``, ``geometry0``, ``n_exciters``
     and a matching ``wrapping(model, kin, wrap) -> (wrap, geometry)``). ``controller.targets`` must be
     ``targets.frames(mb)`` (names used for the poses). A failed step (:class:`StepFailed` in the controller's
     response or in the step) is retried with h/2 down to ``procedure.h_min`` (the controller state restored
     before each retry); then the run stops with status "failed", keeping the rows and the last converged state.
+    ``observe(model, ws, state, load, inputs, kin) -> dict``: extra per-step outputs (e.g. IDPs, IAP, muscle
+    forces) merged into each row, evaluated at the converged end-of-step state with that step's inputs.
     Never raises on a failed step."""
     t_wall = time.perf_counter()
     m = model.spine
@@ -384,6 +386,9 @@ def run_load_case(model, ws: Workspace, reference: State, spec: LoadCaseSpec, pr
                          "max_angular_speed_rad_s": float(np.linalg.norm(V[:, 3:], axis=1).max()) if V.size else 0.0,
                          "iterations": info.iterations, "qp_status": crec["qp_status"],
                          "excitation_max": float(np.max(e)), "step_s": step_s})
+        if observe is not None:
+            rec.rows[-1].update(observe(model, ws, new, load, dataclasses.replace(inputs, time=new.time,
+                                                                                excitations=e), kin))
         rec.excitations.append(np.asarray(e, float).copy())
         st = new
         rec.state, rec.wrap = st, wrap

@@ -179,14 +179,18 @@ def test_plant_load_case_reaches_the_static_balance_with_the_load_on_a_body_fixe
     spec = LoadCaseSpec("P10", math.radians(10), 10.0, 0.2)
     opts = solver.SolverOptions(tol_force_N=1e-10)
     rec = run_load_case(model, ws, ref, spec, _FAST, ctl, opts, targets=targets, shoulder_ref=np.array([0.0, 0.0, 0.3]),
-                        wrapping=lambda m, kin, w: (None, None))
+                        wrapping=lambda m, kin, w: (None, None),
+                        observe=lambda m, w, st, load, inp, kin: {"theta_y_rad": float(pin.log3(kin.R_WB[0])[1]),
+                                                                  "observed_load_factor": inp.load_factor})
     assert rec.status == "completed", rec.message
+    assert all(r["observed_load_factor"] == r["load_factor"] for r in rec.rows)
     assert rec.rows[-1]["time_s"] >= _FAST.schedule_end_s and rec.rows[-1]["load_factor"] == 1.0
     # the load point is placed at the horizontal distance 0.2 m at the start of the load ramp
     assert rec.load_point_W[0] == pytest.approx(0.2) and rec.load_point_W[2] == pytest.approx(0.3, abs=0.1)
     kin = kinematics(spine.mb, ws.data, rec.state.q)
     R = kin.R_WB[0]
     theta = pin.log3(R)
+    assert rec.rows[-1]["theta_y_rad"] == theta[1]
     e = rec.excitations[-1]
     r = R @ rec.load_point_ref + kin.p_WB[0] - kin.p_WB[0]
     M_load = np.cross(r, [0.0, 0.0, -10.0])[1]
@@ -227,3 +231,31 @@ def test_a_run_that_never_settles_stops_as_not_static():
                         solver.SolverOptions(tol_force_N=1e-10), targets=targets, wrapping=lambda m, kin, w: (None, None))
     assert rec.status == "failed" and rec.reason == "not_static"
     assert rec.state.time == pytest.approx(proc.max_time_s)
+
+
+# ------------------------------------------------------------------------------------ real-model smoke run
+from test_active_model import OPTS, files, model, reference  # noqa: E402,F401  (fixtures: test-built active model)
+
+
+@pytest.mark.slow
+def test_real_model_short_loaded_run(model, reference):
+    """A few controlled steps of the active model through all phases of a shortened procedure with the N0_2 load
+    (80 N at 0.62 m): every step converges, the load point sits at the lever arm when the ramp starts, on the
+    shoulder height, and the run ends as not static (far too short), never with a silent partial record."""
+    mb = model.spine.mb
+    ws = solver.new_workspace(model.spine)
+    ctl = TrackingController(LumbarTargets().frames(mb), model.n_exciters)
+    proc = Procedure(gravity_ramp_s=0.02, settle_up_s=0.01, settle_down_s=0.01, settle_hold_s=0.0,
+                     posture_ramp_s=0.01, posture_hold_s=0.0, load_ramp_s=0.02, max_extra_s=0.01)
+    spec = LoadCaseSpec("N0_2", 0.0, 80.0, 0.62)
+    rec = run_load_case(model, ws, reference, spec, proc, ctl, OPTS)
+    assert rec.status == "failed" and rec.reason == "not_static", rec.message
+    assert len(rec.rows) == 8 and all(r["h_s"] == 0.01 and r["qp_status"] == "solved" for r in rec.rows)
+    assert rec.rows[-1]["load_N"] == 80.0
+    assert rec.load_point_W[0] == pytest.approx(0.62)
+    hum = np.mean([mb.origin_ref[mb.body_index(b)] for b in ("humerus_l", "humerus_r")], axis=0)
+    assert rec.load_point_W[2] == pytest.approx(hum[2], abs=0.01)
+    for r in rec.rows:
+        assert all(np.isfinite(v) for v in r.values() if isinstance(v, float))
+        assert abs(r["thorax_error_rad"]) < math.radians(5)
+    assert np.all(np.isfinite(rec.state.q)) and max(np.max(e) for e in rec.excitations) <= 1.0
