@@ -47,9 +47,7 @@ from sim.solver.newton import SolverOptions, State, StepFailed, Workspace, impli
 
 log = logging.getLogger(__name__)
 
-#: gravity of the procedure (Remus et al. 2023, Sect. 2.9: ramped to 9.81 m/s² in −z) is the model's own
-#: gravity vector; the gravity scale of :class:`sim.forces.elements.StepInputs` ramps it.
-
+#: ``data/load_cases.csv`` (Remus et al. 2023, Table 4); lever_arm_m empty for a case without load
 LOAD_CASE_SCHEMA = TableSchema("load case table", (
     Column("name", unique=True),
     Column("thorax_flexion_deg", "float", min=-90.0, max=90.0, unit="deg"),
@@ -284,14 +282,15 @@ def shoulder_point_ref(mb, bodies: tuple = ("humerus_l", "humerus_r")) -> np.nda
 
 
 def load_point(mb, kin, body: str, shoulder_ref: np.ndarray, lever_arm_m: float,
-               origin: np.ndarray = np.zeros(3)) -> tuple[np.ndarray, np.ndarray]:
+               origin_x_m: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """World point at the current pose ``kin`` and its reference point on ``body``: the shoulder point moved along
-    world x so that its horizontal distance (x) from ``origin`` is ``lever_arm_m``."""
+    world x so that its horizontal distance (x) from the origin (world x = ``origin_x_m``) is ``lever_arm_m``
+    (anterior)."""
     b = mb.body_index(body)
     R, p, o = kin.R_WB[b], kin.p_WB[b], mb.origin_ref[b]
     s_W = R @ (np.asarray(shoulder_ref, float) - o) + p
     P = s_W.copy()
-    P[0] = float(origin[0]) + lever_arm_m
+    P[0] = float(origin_x_m) + lever_arm_m
     return P, o + R.T @ (P - p)
 
 
@@ -331,6 +330,9 @@ def run_load_case(model, ws: Workspace, reference: State, spec: LoadCaseSpec, pr
     kin0 = kinematics(mb, ws.data, reference.q)
     refp = reference_poses(mb, kin0, controller.targets)
     th_name = targets.thorax_body
+    if th_name not in [t.name for t in controller.targets]:
+        raise ValueError(f"load case {spec.name}: the controller has no target {th_name!r} "
+                         f"(targets {[t.name for t in controller.targets]})")
     cs = new_controller_state(controller)
     rec = LoadCaseRecord(spec, procedure, state=reference, wrap=model.wrap0)
     st, wrap, geom = reference, model.wrap0, model.geometry0

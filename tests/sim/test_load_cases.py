@@ -234,7 +234,7 @@ def test_a_run_that_never_settles_stops_as_not_static():
 
 
 # ------------------------------------------------------------------------------------ real-model smoke run
-from test_active_model import OPTS, files, model, reference  # noqa: E402,F401  (fixtures: test-built active model)
+from test_active_model import OPTS, files, model, model_files, reference  # noqa: E402,F401  (fixtures: test-built active model)
 
 
 @pytest.mark.slow
