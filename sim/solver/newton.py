@@ -419,7 +419,8 @@ class Assembly:
         for b in self.blocks:
             if b.R_f.size:
                 vals.append(np.abs(b.R_f).max())
-        return float(max(vals))
+        v = np.asarray(vals, float)
+        return float(v.max()) if np.all(np.isfinite(v)) else float("inf")     # a NaN residual never converges
 
 
 def _inputs(state: State, inputs: StepInputs | None) -> StepInputs:
@@ -776,6 +777,8 @@ def newton(model, ws: Workspace, state: State, load: LoadCase, inputs: StepInput
         return state, NewtonInfo(False, 0, hist, 0, str(exc))
     norm = asm.norm()
     hist.append(norm)
+    if not np.isfinite(norm):
+        return state, NewtonInfo(False, 0, hist, 0, "non-finite residual")
     ratio = 0.0 if fac is not None else 1.0
     for it in range(1, opts.max_iterations + 1):
         if norm < opts.tol_force_N:

@@ -265,3 +265,26 @@ def test_gravity_scale_scales_body_and_nodal_gravity():
     part = BodyGravity().evaluate(Context(kin, mb, LoadCase(), StepInputs(gravity_scale=0.25)))
     assert np.allclose(part.W, 0.25 * full.W, rtol=1e-15) and full.W[2] == pytest.approx(-2.0 * 9.81)
     assert part.energy == pytest.approx(0.25 * full.energy)
+
+
+@dataclass(frozen=True, eq=False)
+class NaNForce:
+    """A body element whose force is not a number (a broken element)."""
+
+    name: str = "nan"
+
+    def evaluate(self, ctx: Context, tangent: bool = True) -> ElementResult:
+        n = ctx.mb.n_bodies
+        W = np.zeros(6 * n)
+        W[0] = np.nan
+        return ElementResult(W=W, Kbb=np.zeros((6 * n, 6 * n)) if tangent else None)
+
+
+def test_a_non_finite_residual_never_counts_as_converged():
+    base = _one_body_model()
+    model = dataclasses.replace(base, body_elements=base.body_elements + (NaNForce(),))
+    ws = solver.new_workspace(model)
+    st = solver.initial_state(model)
+    assert solver.assemble(model, ws, st, LoadCase(), StepInputs()).norm() == float("inf")
+    with pytest.raises(solver.StepFailed):
+        solver.implicit_step(model, ws, st, LoadCase(), StepInputs(h=0.01), max_cutbacks=1)
