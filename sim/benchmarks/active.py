@@ -21,21 +21,15 @@ import os
 import time
 
 import numpy as np
-import pandas as pd
 import yaml
 
 from preprocessing.acquisition import reference_data as rd
-from preprocessing.mocap.chain import TABLE3
-from preprocessing.muscle_model.auxiliary_bodies import load_auxiliary_bodies
-from preprocessing.muscles.reference_skeleton import load_reference_bodies
-from preprocessing.passive.passive_model import load_passive_spine
-from sim.bodies.active_bodies import load_segment_parameters, thorax_geometry_from_files
-from sim.bodies.multibody import apply_increment, kinematics, skew
+from sim.bodies.multibody import apply_increment, kinematics
 from sim.forces.elements import Context, ElementResult, StepInputs
 from sim.forces.loads import BodyGravity, LoadCase
-from sim.model.active import ActiveModel, ActiveOptions, build_active_model, update_wrapping
+from sim.model.active import ActiveInputs, ActiveModel, ActiveOptions, load_active_model, update_wrapping
 from sim.model.spine import SpineOptions
-from sim.muscles.element import MuscleElement
+from sim.muscles.element import MuscleElement, add_rotation_update_term
 from sim.muscles.paths import evaluate_paths
 from sim.muscles.wrapping import path_geometry, solve_wrapping
 from sim.solver.newton import (SolverOptions, assemble, excitation_response, implicit_step, initial_state,
@@ -48,19 +42,13 @@ def build(results: str, resources: str, config: str = "config/config.yaml") -> A
     """The active model from the pipeline outputs (registration, passive SDF grids) and reference files."""
     with open(config) as fh:
         cfg = yaml.safe_load(fh)["passive"]
-    cfg.setdefault("cases", [])
-    vhp = rd.vhp_geometry(resources)
-    data = load_passive_spine(vhp)
     so = dataclasses.replace(SpineOptions.from_mapping(cfg), sdf_cache_dir=f"{results}/passive/sdf_grids")
-    geom = thorax_geometry_from_files(rd.christophy_geometry(resources),
-                                      load_reference_bodies("data/christophy_reference_bodies.csv"),
-                                      f"{results}/registration/thorax_substitute.json", vhp / "RB" / "Humerus_l.obj",
-                                      vhp / "RB" / "Humerus_r.obj")
-    lm = pd.read_csv(f"{results}/registration/landmarks_target.csv")
-    lmd = {(r.code if r.code != "VB_c" else f"VB_c_{r.bone}"): np.array([r.x_m, r.y_m, r.z_m]) for r in lm.itertuples()}
-    return build_active_model(data, so, pd.read_csv(f"{results}/registration/muscle_table.csv"),
-                              pd.read_csv("data/auxiliary_bodies.csv"), load_auxiliary_bodies("data/auxiliary_bodies.csv"),
-                              load_segment_parameters("data/segment_parameters.csv"), geom, TABLE3, lmd, ActiveOptions())
+    reg = f"{results}/registration"
+    inputs = ActiveInputs(str(rd.vhp_geometry(resources)), str(rd.christophy_geometry(resources)),
+                          f"{reg}/muscle_table.csv", f"{reg}/thorax_substitute.json", f"{reg}/landmarks_target.csv",
+                          "data/auxiliary_bodies.csv", "data/segment_parameters.csv",
+                          "data/christophy_reference_bodies.csv")
+    return load_active_model(inputs, so, ActiveOptions())
 
 
 def _best(f, repeat: int) -> float:
@@ -78,9 +66,7 @@ def _muscles_two_evaluations(el: MuscleElement, ctx: Context) -> ElementResult:
     J, mf = pe.J_l, st.forces
     H = evaluate_paths(ctx.inputs.paths, ctx.mb, ctx.kin, tangent=True, weights=mf.F).H
     W = -J.T @ mf.F
-    K = (J.T * mf.dF_dl) @ J + H
-    for i, m in enumerate(W.reshape(-1, 6)[:, 3:]):            # the rotation-update skew term, as the element
-        K[6 * i + 3:6 * i + 6, 6 * i + 3:6 * i + 6] += 0.5 * skew(m)
+    K = add_rotation_update_term((J.T * mf.dF_dl) @ J + H, W)
     return ElementResult(W=W, Kbb=K, Cbb=(J.T * mf.dF_dldot) @ J)
 
 

@@ -166,9 +166,8 @@ def _musculotendon(t: pd.DataFrame, paths: PathSet, opts: ActiveOptions, wrap_le
     return params, ratio
 
 
-def build_active_model(data, spine_options: SpineOptions, muscle_table: pd.DataFrame, auxiliary_df: pd.DataFrame,
-                       auxiliary: AuxiliaryBodySet, segments: SegmentParameters, thorax: ThoraxGeometry,
-                       coefficients: APCoefficients, landmarks: dict, options: ActiveOptions = ActiveOptions(),
+def build_active_model(data, spine_options: SpineOptions, muscle_table: pd.DataFrame, auxiliary: AuxiliaryBodySet,
+                       segments: SegmentParameters, thorax: ThoraxGeometry, coefficients: APCoefficients, landmarks: dict, options: ActiveOptions = ActiveOptions(),
                        source: str = "muscle table") -> ActiveModel:
     """Assemble the active model (module docstring). ``data``: the passive importer output
     (preprocessing.passive.passive_model); ``landmarks``: target landmarks by code (world, m) with
@@ -198,7 +197,7 @@ def build_active_model(data, spine_options: SpineOptions, muscle_table: pd.DataF
                                                 "pelvis", 0.5 * (ps + apex), cavity)
     # muscles
     t = muscle_rows(muscle_table, options.include_ta, source)
-    obstacles = obstacles_from_table(auxiliary_df, mb0, body_of={"lumbar_wrap": "lumbar_wrap"})
+    obstacles = obstacles_from_table(auxiliary, mb0, body_of={"lumbar_wrap": "lumbar_wrap"})
     paths = build_path_set(t, mb0, obstacles, options.wrap, source)
     wrap0 = solve_wrapping(paths, kin0)
     if not np.all(wrap0.converged):
@@ -329,8 +328,7 @@ def load_active_model(inputs: ActiveInputs, spine_options: SpineOptions, options
                                       inputs.thorax_transform, rb / "Humerus_l.obj", rb / "Humerus_r.obj")
     coeffs, coeff_source = read_ap_coefficients(inputs.ap_coefficients)
     table = read_muscle_rows(inputs.muscle_table)
-    model = build_active_model(data, spine_options, table, pd.read_csv(inputs.auxiliary_bodies),
-                               load_auxiliary_bodies(inputs.auxiliary_bodies),
+    model = build_active_model(data, spine_options, table, load_auxiliary_bodies(inputs.auxiliary_bodies),
                                load_segment_parameters(inputs.segment_parameters), geom, coeffs,
                                read_landmarks(inputs.landmarks), options, source=str(inputs.muscle_table))
     model.info["ap_coefficients"] = coeff_source

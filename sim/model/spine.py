@@ -297,8 +297,11 @@ def build_spine_model(data, options: SpineOptions = SpineOptions(), bodies: tupl
     for lv in levels:
         if lv not in LEVELS:
             raise ValueError(f"unknown level {lv!r}, expected one of {LEVELS}")
-    props = {v: mass_properties(data.vertebrae[v].whole, data.vertebrae[v].body) for v in VERTEBRAE}
-    table = vertebra_bodies(props, options.dynamic) if bodies is None else tuple(bodies)
+    if bodies is None:
+        props = {v: mass_properties(data.vertebrae[v].whole, data.vertebrae[v].body) for v in VERTEBRAE}
+        table = vertebra_bodies(props, options.dynamic)
+    else:
+        table = tuple(bodies)
     if tuple(b.name for b in table[:len(VERTEBRAE)]) != VERTEBRAE:
         raise ValueError(f"the body table must begin with {VERTEBRAE}, got {[b.name for b in table[:6]]}")
     verts_fl = [v for v in VERTEBRAE if any(v in LEVEL_BODIES[lv] for lv in levels)] if options.follower else []
@@ -311,7 +314,8 @@ def build_spine_model(data, options: SpineOptions = SpineOptions(), bodies: tupl
                 pframes.append(PointFrame(f"FL_{v}_{side}", v, tuple(np.array([x, sgn * y, z]) * 1e-3)))
     for v in FRAME_AXES:
         if v in options.dynamic:
-            pframes.append(PointFrame(f"{v}_load_frame", v, tuple(props[v].body_com)))
+            # at the vertebral-body COM: the frame origin of the vertebra's row (vertebra_bodies)
+            pframes.append(PointFrame(f"{v}_load_frame", v, tuple(table[VERTEBRAE.index(v)].origin_ref)))
     mb = build_multibody(table, tuple(pframes) + tuple(frames),
                          *(() if gravity is None else (np.asarray(gravity, float),)))
     G = options.gravity

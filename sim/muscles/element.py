@@ -90,13 +90,25 @@ class MuscleSet:
         return np.minimum(s, 1.0), (s < 1.0).astype(float) * (e[self.exciter_of] >= 0)
 
 
+def add_rotation_update_term(K: np.ndarray, W: np.ndarray) -> np.ndarray:
+    """K += ½ [m_b]× on the rotation block of every body (m_b: the moment of W on body b about its origin).
+
+    With H the symmetric second derivative of the lengths, −∂W/∂δ under the rotation update R <- exp(δθ) R
+    adds this antisymmetric part: −∂(a × f)/∂δθ = (f·a) I − a fᵀ, whose skew part is ½ [a × f]×."""
+    for i, m in enumerate(W.reshape(-1, 6)[:, 3:]):
+        K[6 * i + 3:6 * i + 6, 6 * i + 3:6 * i + 6] += 0.5 * skew(m)
+    return K
+
+
 @dataclass(frozen=True)
 class MuscleState:
-    """Per-fascicle results of one evaluation (SI): lengths, rates, activations, forces."""
+    """Per-fascicle results of one evaluation (SI): lengths, rates, activations, ∂a/∂e of each fascicle's
+    exciter (0 where saturated), forces."""
 
     lengths_m: np.ndarray
     rates_m_s: np.ndarray
     activations: np.ndarray
+    activation_slope: np.ndarray
     forces: MuscleForces
 
 
@@ -116,9 +128,9 @@ class MuscleElement:
                              f"(sim.muscles.paths), got {type(geom).__name__}")
         pe = evaluate_paths(geom, ctx.mb, ctx.kin)
         ldot = pe.J_l @ ctx.V if ctx.V is not None else np.zeros(self.muscles.n_muscles)
-        a, _ = self.muscles.activations(ctx.inputs.excitations)
+        a, da = self.muscles.activations(ctx.inputs.excitations)
         mf = millard_force(self.muscles.params, pe.lengths, ldot, a, kernels=self.kernels)
-        return MuscleState(pe.lengths, ldot, a, mf), pe
+        return MuscleState(pe.lengths, ldot, a, da, mf), pe
 
     def evaluate(self, ctx: Context, tangent: bool = True) -> ElementResult:
         ms = self.muscles
@@ -129,16 +141,9 @@ class MuscleElement:
         K = C = None
         if tangent:
             H = path_hessian(ctx.inputs.paths, ctx.mb, ctx.kin, pe, mf.F)
-            K = (J.T * mf.dF_dl) @ J + H
-            # H is the symmetric second derivative of the lengths; under the rotation update R <- exp(δθ) R the
-            # derivative of a body's moment m (about its origin) adds the antisymmetric ½ [m]× (−∂(a × f)/∂δθ =
-            # (f·a) I − a fᵀ, whose skew part is ½ [a × f]×)
-            Wm = W.reshape(-1, 6)[:, 3:]
-            for i in range(Wm.shape[0]):
-                K[6 * i + 3:6 * i + 6, 6 * i + 3:6 * i + 6] += 0.5 * skew(Wm[i])
+            K = add_rotation_update_term((J.T * mf.dF_dl) @ J + H, W)
             C = (J.T * mf.dF_dldot) @ J
-        _, da = ms.activations(ctx.inputs.excitations)
         S = np.zeros((ms.n_muscles, ms.n_exciters))
-        S[np.arange(ms.n_muscles), ms.exciter_of] = mf.dF_da * da
+        S[np.arange(ms.n_muscles), ms.exciter_of] = mf.dF_da * st.activation_slope
         dW = -J.T @ S
         return ElementResult(W=W, Kbb=K, Cbb=C, d_inputs={"excitations": (None, dW)}, detail=st)

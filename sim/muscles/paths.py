@@ -31,7 +31,7 @@ import numpy as np
 import pandas as pd
 
 from preprocessing.core.errors import LSSInputError
-from preprocessing.muscle_model.auxiliary_bodies import body_fixed_rotation
+from preprocessing.muscle_model.auxiliary_bodies import AuxiliaryBodySet
 from sim.bodies.multibody import Kinematics, Multibody, skew
 
 KINDS = ("cylinder", "ellipsoid")
@@ -84,51 +84,33 @@ class Obstacle:
         return 1.0 / self.semi_axes_m ** 2
 
 
-def obstacles_from_table(aux: pd.DataFrame, mb: Multibody, body_of: Mapping[str, str] | None = None,
-                         names: Sequence[str] | None = None, source: str = "auxiliary body table") -> tuple[Obstacle, ...]:
-    """Obstacles from rows of ``data/auxiliary_bodies.csv`` (Remus et al. 2023, Table 1).
+def obstacles_from_table(aux: AuxiliaryBodySet, mb: Multibody, body_of: Mapping[str, str] | None = None,
+                         names: Sequence[str] | None = None) -> tuple[Obstacle, ...]:
+    """Obstacles from the auxiliary bodies of Remus et al. 2023, Table 1 (the validated rows of
+    ``data/auxiliary_bodies.csv``, :func:`preprocessing.muscle_model.auxiliary_bodies.load_auxiliary_bodies`).
 
-    Columns used: ``name, geometry, dim_x_m..dim_z_m`` (ellipsoid semi-axes), ``radius_m`` (cylinder),
-    ``tx_m..tz_m``, ``rx_deg..rz_deg`` (body-fixed angles in ``rotation_order``, default XYZ, see
-    :func:`preprocessing.muscle_model.auxiliary_bodies.body_fixed_rotation`) and ``parent_body``. The pose is
-    given in the world at the reference configuration; as every table body frame is world-aligned there with
-    origin ``origin_ref``, X_BO = (R_WO, p_WO - origin_ref[body]). ``body_of`` overrides the carrying body
-    (e.g. a prescribed lumbar wrapping body instead of its parent, the sacrum). ``names``: rows to use
-    (default: rows whose ``role`` starts with "wrap surface")."""
+    The pose of each body is given in the world at the reference configuration; as every table body frame is
+    world-aligned there with origin ``origin_ref``, X_BO = (R_WO, p_WO - origin_ref[body]). ``body_of``
+    overrides the carrying body (e.g. a prescribed lumbar wrapping body instead of its parent, the sacrum).
+    ``names``: bodies to use (default: those whose ``role`` starts with "wrap surface")."""
     if names is None:
-        if "role" not in aux.columns:
-            raise LSSInputError(source, "no role column", location="column role",
-                                expected="a role per row, or explicit obstacle names")
-        names = [str(n) for n, r in zip(aux["name"], aux["role"]) if str(r).startswith("wrap surface")]
+        names = [b.name for b in aux if str(b.role).startswith("wrap surface")]
     body_of = dict(body_of or {})
-    by_name = {str(r["name"]): (i, r) for i, r in aux.reset_index(drop=True).iterrows()}
     out = []
     for nm in names:
-        if nm not in by_name:
-            raise LSSInputError(source, f"no row named {nm!r}", location="column name")
-        i, r = by_name[nm]
-        line = i + 2
-        body = body_of.get(nm, str(r["parent_body"]))
-        if body not in mb.index:
-            raise LSSInputError(source, f"{nm}: body {body!r} is not in the body table", line=line,
-                                location="column parent_body", expected=f"one of {sorted(mb.index)}")
-        order = r.get("rotation_order")
-        order = "XYZ" if not isinstance(order, str) or not order else order
-        R = body_fixed_rotation(np.deg2rad([float(r[f"r{a}_deg"]) for a in "xyz"]), order)
-        t = np.array([float(r[f"t{a}_m"]) for a in "xyz"])
-        geom = str(r["geometry"])
         try:
-            if geom == "cylinder":
-                ob = Obstacle(nm, "cylinder", body, R, t - mb.origin_ref[mb.index[body]], radius_m=float(r["radius_m"]))
-            elif geom == "ellipsoid":
-                ob = Obstacle(nm, "ellipsoid", body, R, t - mb.origin_ref[mb.index[body]],
-                              semi_axes_m=[float(r[f"dim_{a}_m"]) for a in "xyz"])
-            else:
-                raise ValueError(f"geometry {geom!r} not in {KINDS}")
-        except ValueError as exc:
-            raise LSSInputError(source, f"{nm}: {exc}", line=line, location="column geometry",
-                                expected="a cylinder with radius_m or an ellipsoid with dim_x_m..dim_z_m") from None
-        out.append(ob)
+            ab = aux[nm]
+        except KeyError:
+            raise LSSInputError(aux.source, f"no auxiliary body named {nm!r}", location="column name") from None
+        body = body_of.get(nm, ab.parent_body)
+        if body not in mb.index:
+            raise LSSInputError(aux.source, f"{nm}: body {body!r} is not in the body table", location="column parent_body",
+                                expected=f"one of {sorted(mb.index)}")
+        p = np.asarray(ab.translation_m, float) - mb.origin_ref[mb.index[body]]
+        if ab.geometry == "cylinder":
+            out.append(Obstacle(nm, "cylinder", body, ab.rotation, p, radius_m=float(ab.radius_m)))
+        else:
+            out.append(Obstacle(nm, "ellipsoid", body, ab.rotation, p, semi_axes_m=np.asarray(ab.semi_axes_m, float)))
     return tuple(out)
 
 

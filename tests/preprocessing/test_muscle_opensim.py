@@ -17,6 +17,7 @@ import pandas as pd  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).parents[1] / "sim"))
 from _paths_helpers import neutral, table_multibody  # noqa: E402
+from preprocessing.muscle_model.auxiliary_bodies import load_auxiliary_bodies
 from sim.muscles.paths import build_path_set, evaluate_paths, obstacles_from_table  # noqa: E402
 from sim.muscles.wrapping import path_geometry, solve_wrapping  # noqa: E402
 from sim.muscles.moment_arms import MomentArmOptions, pose_sweep  # noqa: E402
@@ -55,7 +56,7 @@ def _paths_at_neutral(folder, data_dir):
     """The exported table's paths on a test body table, wrapping solved at the neutral pose."""
     table = pd.read_csv(folder / "muscle_table.csv", keep_default_na=False, na_values=[""])
     mb = table_multibody(table)
-    ps = build_path_set(table, mb, obstacles_from_table(pd.read_csv(data_dir / "auxiliary_bodies.csv"), mb))
+    ps = build_path_set(table, mb, obstacles_from_table(load_auxiliary_bodies(data_dir / "auxiliary_bodies.csv"), mb))
     kin = neutral(mb)
     return mb, ps, kin, solve_wrapping(ps, kin, None)
 

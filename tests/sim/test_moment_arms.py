@@ -12,6 +12,7 @@ from _paths_helpers import neutral, rows, table_multibody
 from sim.bodies.multibody import Body, build_multibody, kinematics
 from sim.muscles.moment_arms import (AXES, METHODS, MomentArmOptions, block_bodies, moment_arm_table,
                                      posed_kinematics, pose_sweep, straight_moment_arm)
+from preprocessing.muscle_model.auxiliary_bodies import load_auxiliary_bodies
 from sim.muscles.paths import Obstacle, build_path_set, obstacles_from_table
 from sim.muscles.wrapping import solve_wrapping
 
@@ -100,7 +101,7 @@ def real(model, data_dir):
     full, params, d = model
     table = pd.read_csv(d / "muscle_table.csv", keep_default_na=False, na_values=[""])
     mb = table_multibody(table)
-    paths = build_path_set(table, mb, obstacles_from_table(pd.read_csv(data_dir / "auxiliary_bodies.csv"), mb))
+    paths = build_path_set(table, mb, obstacles_from_table(load_auxiliary_bodies(data_dir / "auxiliary_bodies.csv"), mb))
     first = table.groupby("fascicle", sort=False).first()
     return paths, mb, [first.loc[n, "group"] for n in paths.names], [first.loc[n, "side"] for n in paths.names]
 

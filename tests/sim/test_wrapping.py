@@ -13,6 +13,7 @@ import pytest
 
 from _paths_helpers import neutral, rows, table_multibody
 from sim.bodies.multibody import Body, apply_increment, build_multibody, kinematics
+from preprocessing.muscle_model.auxiliary_bodies import load_auxiliary_bodies
 from sim.muscles.paths import Obstacle, build_path_set, evaluate_paths, obstacles_from_table
 from sim.muscles.wrapping import path_geometry, solve_wrapping, surface_query
 
@@ -141,7 +142,7 @@ def real(model, data_dir):
     full, params, d = model
     table = pd.read_csv(d / "muscle_table.csv", keep_default_na=False, na_values=[""])
     mb = table_multibody(table)
-    obs = obstacles_from_table(pd.read_csv(data_dir / "auxiliary_bodies.csv"), mb)
+    obs = obstacles_from_table(load_auxiliary_bodies(data_dir / "auxiliary_bodies.csv"), mb)
     return table, mb, build_path_set(table, mb, obs)
 
 
