@@ -1,7 +1,6 @@
 """ROM figures: the curves drawn are the table's rows (signed moments, reference point), and both
 figures are written from a table with and without follower-load cases and with empty optional columns."""
 import matplotlib.image as mpimg
-import numpy as np
 import pandas as pd
 import pytest
 

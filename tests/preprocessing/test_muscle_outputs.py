@@ -17,7 +17,7 @@ from preprocessing.muscle_model.groups import TABLE2_COUNTS
 from preprocessing.muscle_model import musculotendon as mt
 from preprocessing.muscle_model import muscle_table as tb
 from preprocessing.muscle_model import osim_export as ox
-from preprocessing.muscles.muscle_set import Fascicle, MuscleSet, PathPoint, Quantity, WrapRef
+from preprocessing.muscles.muscle_set import Fascicle, MuscleSet, PathPoint, Quantity
 
 sys.path.insert(0, str(Path(__file__).parent))
 from test_muscle_completion import _bbox_transforms  # noqa: E402

@@ -9,7 +9,6 @@ import textwrap
 import time
 from pathlib import Path
 
-import pytest
 
 from preprocessing.core.signals import terminate_pool_on_sigterm
 

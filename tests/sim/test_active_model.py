@@ -17,7 +17,6 @@ import pytest
 from preprocessing.core.errors import LSSInputError
 from preprocessing.muscle_model.groups import TABLE2_COUNTS
 from sim.bodies.multibody import absolute_mass_matrix, kinematics
-from sim.forces.elements import StepInputs
 from sim.forces.iap import MMHG_PA
 from sim.forces.loads import LoadCase
 from sim.model.active import (GROUP_ORDER, ActiveInputs, ActiveOptions, load_active_model, muscle_rows,

@@ -1,8 +1,6 @@
 """Contracts of the passive stage's tables and plots (no solves: synthetic records)."""
 from __future__ import annotations
 
-import numpy as np
-import pandas as pd
 
 from sim.studies.checks import verification_table
 

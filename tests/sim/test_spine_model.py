@@ -7,7 +7,6 @@ flexion/extension, mirror symmetry, full-model follower-load IDP.
 """
 from __future__ import annotations
 
-import dataclasses
 
 import numpy as np
 import pandas as pd

@@ -1,7 +1,6 @@
 """The Snakemake workflow: every stage is wired into `all`, and a bad config stops it naming the key."""
 from __future__ import annotations
 
-import shutil
 import subprocess
 import sys
 from pathlib import Path
