@@ -1,7 +1,6 @@
 """Contracts of the passive stage's tables and plots (no solves: synthetic records)."""
 from __future__ import annotations
 
-
 from sim.studies.checks import verification_table
 
 
