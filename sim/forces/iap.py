@@ -47,16 +47,17 @@ MMHG_PA = 101325.0 / 760.0
 
 @dataclass(frozen=True)
 class AbdominalCavity:
-    """Parameters of the IAP model (SI units)."""
+    """Parameters of the IAP model (SI units). ``d_AC_ref_m``, the cavity diameter at the reference, is not
+    sourced (it fixes V_AC with the reference h_AC): the model derives it from its geometry or takes it from
+    the configuration, so it has no default."""
 
+    d_AC_ref_m: float
     c_w: float = 0.6                            # effective muscle entwinement [-], Remus et al. 2023, Eq. 3
     p_offset_Pa: float = 4.0 * MMHG_PA          # unloaded IAP: Andersson et al. 1977; Schultz et al. 1982;
     #                                             Nachemson et al. 1986; Mueller et al. 1998 (Remus et al. 2023)
     p_max_Pa: float = 200.0 * MMHG_PA           # maximum IAP: Essendrop 2003 (Remus et al. 2023)
     cap_blend_Pa: float = 2.0 * MMHG_PA         # half-width of the C1 blend of the cap: not sourced (modelling choice)
     diaphragm_anterior_of_T12_m: float = 0.051  # diaphragm centre anterior of T12: Remus et al. 2023, Sect. 2.5
-    d_AC_ref_m: float = 0.20                    # cavity diameter at the reference: not sourced (modelling choice;
-    #                                             fixes V_AC with the reference h_AC)
 
     def __post_init__(self):
         if not 0 < self.c_w <= 1:
@@ -77,7 +78,7 @@ class AbdominalCavity:
         return float(s - t * t / (4 * w)), float(1 - t / (2 * w))
 
 
-def diaphragm_centre(T12_W, anterior_W=(1.0, 0.0, 0.0), cavity: AbdominalCavity = AbdominalCavity()) -> np.ndarray:
+def diaphragm_centre(T12_W, anterior_W, cavity: AbdominalCavity) -> np.ndarray:
     """Diaphragm centre 5.1 cm anterior of T12 (Remus et al. 2023, Sect. 2.5) [m], world."""
     a = np.asarray(anterior_W, float)
     return np.asarray(T12_W, float) + cavity.diaphragm_anterior_of_T12_m * a / np.linalg.norm(a)
@@ -124,7 +125,7 @@ class IntraAbdominalPressure:
 
     @classmethod
     def from_reference(cls, name: str, spring: FrameSpring, mb: Multibody, kin: Kinematics, thorax: str,
-                       diaphragm_W, pelvis: str, pelvic_floor_W, cavity: AbdominalCavity = AbdominalCavity(),
+                       diaphragm_W, pelvis: str, pelvic_floor_W, cavity: AbdominalCavity,
                        direction_W=None) -> "IntraAbdominalPressure":
         """Element from world points at the reference configuration ``kin``: h_AC,ref = |x_D − x_P|,
         V_AC = π d_AC,ref² h_AC,ref / 4; direction (default) the unit cylinder axis x_D − x_P."""

@@ -16,12 +16,17 @@ T12 = np.array([-0.01, 0.0, 0.30])
 X_PF = np.array([0.03, 0.0, 0.02])                      # pelvic-floor point (synthetic)
 
 
-def build(kind="prescribed", cavity=AbdominalCavity(), **kw):
+#: cavity diameter of the synthetic test cavity [m] (a test value)
+D_AC = 0.20
+
+
+def build(kind="prescribed", cavity=AbdominalCavity(D_AC), **kw):
     mb = table(kind)
     ref = reference(mb)
     fs = FrameSpring.at_world_pose("ap_spring", mb, ref.kin, "AP", "AP_IAP", frame_with_x_axis(N_IN), O_AP,
                                    abdominal_plate_material(), **kw)
-    iap = IntraAbdominalPressure.from_reference("iap", fs, mb, ref.kin, "thorax", diaphragm_centre(T12, cavity=cavity),
+    iap = IntraAbdominalPressure.from_reference("iap", fs, mb, ref.kin, "thorax",
+                                                diaphragm_centre(T12, (1.0, 0.0, 0.0), cavity),
                                                 "pelvis", X_PF, cavity)
     return mb, ref, iap
 
@@ -65,7 +70,7 @@ def test_eq3_by_hand(depth):
     d, h = st.d_AC_m, st.h_AC_m
     assert st.p_IAP_Pa == pytest.approx(4 * MMHG_PA + F_AP / (0.6 * np.pi * d * h), rel=1e-12)
     assert st.F_IAP_N == pytest.approx(np.pi * d ** 2 / 4 * st.p_IAP_Pa, rel=1e-12)
-    mb0, ref0, iap0 = build(cavity=AbdominalCavity(p_offset_Pa=0.0))
+    mb0, ref0, iap0 = build(cavity=AbdominalCavity(D_AC, p_offset_Pa=0.0))
     st0 = iap0.evaluate(push(mb0, ref0, depth)).detail
     assert st0.F_IAP_N == pytest.approx(1 / 0.6 * st0.d_AC_m / (4 * st0.h_AC_m) * F_AP, rel=1e-12)
 
@@ -80,7 +85,7 @@ def test_cap_200_mmHg():
     mb, ref, iap = build()
     st = iap.evaluate(push(mb, ref, 0.05)).detail
     assert st.capped and st.p_IAP_Pa == 200 * MMHG_PA and st.iap_mmHg == pytest.approx(200.0, rel=1e-14)
-    cav = AbdominalCavity()
+    cav = AbdominalCavity(D_AC)
     pm, w = cav.p_max_Pa, cav.cap_blend_Pa
     for s in (pm - w, pm + w):                                    # C1 at both ends of the blend
         (a, da), (b, db) = cav.pressure(s - 1e-7), cav.pressure(s + 1e-7)
@@ -134,7 +139,7 @@ def test_tangent_against_finite_differences(kind, depth):
 
 def test_units():
     assert 760 * MMHG_PA == pytest.approx(101325.0, rel=1e-15)
-    cav = AbdominalCavity()
+    cav = AbdominalCavity(D_AC)
     assert cav.p_offset_Pa == pytest.approx(533.29, abs=0.01) and cav.p_max_Pa == pytest.approx(26664.5, abs=0.1)
     mb, ref, iap = build()
     assert iap.V_AC_m3 == pytest.approx(np.pi * 0.2 ** 2 / 4 * iap.evaluate(ref).detail.h_AC_m, rel=1e-14)
@@ -142,9 +147,9 @@ def test_units():
 
 def test_bad_parameters():
     with pytest.raises(ValueError):
-        AbdominalCavity(c_w=1.5)
+        AbdominalCavity(D_AC, c_w=1.5)
     with pytest.raises(ValueError):
-        AbdominalCavity(p_offset_Pa=300 * MMHG_PA)
+        AbdominalCavity(D_AC, p_offset_Pa=300 * MMHG_PA)
     with pytest.raises(ValueError):
         AbdominalCavity(d_AC_ref_m=0.0)
 
