@@ -124,6 +124,7 @@ calibration:
       - {name: extension, thorax_deg: -10.0, force_N: 50.0}   # test: small forces (no saturation, fast steps)
       - {name: flexion, thorax_deg: 10.0, force_N: 60.0}
     tracking_limit_deg: 1.0
+    abort_deg: 5.0
     saturation: 0.999
     rhythm: R5
     idp_tie_tolerance_MPa: 0.0

@@ -21,6 +21,7 @@ import numpy as np
 import pandas as pd
 
 from analysis.document import Block, Column, Figure, Paragraph, Section, Table, figure, format_number
+from analysis.load_case_comparison import LEVEL_LABELS
 from preprocessing.core.errors import LSSInputError
 
 NOT_RUN = "not run"
@@ -1292,11 +1293,140 @@ def load_case_report(files: Mapping[str, Path], captions: Mapping[str, str] | No
                        tuple(devs))
 
 
+_K_TABLE_COLUMNS = (Column("specific_tension_N_per_cm2", "K", "N/cm²"), Column("selected", fmt="text"),
+                    Column("qualifies", fmt="text"), Column("failed_tests", "Failed tests", fmt="text"),
+                    Column("extension_delta_alpha_max_deg", "Ext. Δα_y max", "°", fmt="fixed", digits=2),
+                    Column("extension_moment_held_Nm", "Ext. moment held", "N m", fmt="fixed", digits=1),
+                    Column("flexion_delta_alpha_max_deg", "Flex. Δα_y max", "°", fmt="fixed", digits=2),
+                    Column("flexion_moment_held_Nm", "Flex. moment held", "N m", fmt="fixed", digits=1),
+                    Column("flexion_idp_L45_MPa", "Flex. L4/5 IDP", "MPa", fmt="fixed", digits=3),
+                    Column("idp_difference_to_next_MPa", "ΔIDP to next", "MPa", fmt="fixed", digits=3))
+
+_K_RUN_COLUMNS = (Column("K_N_per_cm2", "K", "N/cm²"), Column("test", fmt="text"), Column("outcome", fmt="text"),
+                  Column("load_final_N", "Force reached", "N", fmt="fixed", digits=0),
+                  Column("delta_alpha_load_start_deg", "Δα_y at load start", "°", fmt="fixed", digits=2),
+                  Column("delta_alpha_max_deg", "Δα_y max", "°", fmt="fixed", digits=2),
+                  Column("held", "Moment held at limit", "N m", fmt="text"),
+                  Column("excitation_max", "Max. excitation", fmt="fixed", digits=2),
+                  Column("saturated_groups", "Saturated", fmt="text"),
+                  Column("idp_L45_MPa", "L4/5 IDP", "MPa", fmt="fixed", digits=3),
+                  Column("steps", "Steps", fmt="int"), Column("wall_s", "Wall", "s", fmt="fixed", digits=0))
+
+_RHYTHM_RUN_LEVELS = ("L23", "L34", "L45", "L51")
+
+
+def _outcome(row) -> str:
+    status, reason = str(row.get("status", "")), row.get("reason", "")
+    reason = "" if reason is None or (isinstance(reason, float) and np.isnan(reason)) else str(reason)
+    return f"{status} ({reason})" if reason and status != "completed" else status
+
+
+def _k_calibration_blocks(files: Mapping[str, Path], df: pd.DataFrame, cap: str, used: set[str]) -> list[Block]:
+    """The K-calibration subsection: the per-K table, the per-run table (k_runs.csv), the selection
+    (k_selection.json), the IAP-maximum excitation and the figure."""
+    out: list[Block] = []
+    cols = tuple(c for c in _K_TABLE_COLUMNS if c.key in df.columns)
+    out.append(Table(df, cap, columns=cols if len(cols) >= 3 else (), label="tab_calibration_k",
+                     note="Δα_y = |α_y* − α_y| (Remus et al. 2023 Eq. 4) over the force ramp; moment held: the moment "
+                          "of the T7 force about the L5/S1 disc centre when Δα_y first exceeds the limit."
+                     if len(cols) >= 3 else None))
+    sel = read_json(_find(files, "k_selection.json"))
+    if sel is not None:
+        used.add("k_selection.json")
+        limit = sel.get("tracking_limit_deg")
+        out.append(Paragraph(
+            f"Selection rule: {sel.get('rule', '')}. Limit Δα_y ≤ {_num(limit)}°, a group counts as fully "
+            f"activated at excitation ≥ {_num(sel.get('saturation_excitation'))}. Outcome: "
+            f"{'K = ' + _num(sel['selected']) + ' N/cm²' if sel.get('selected') is not None else 'nothing selected'}"
+            f" — {sel.get('reason', '')}."))
+    runs = read_csv(_find(files, "k_runs.csv"))
+    if runs is not None and len(runs):
+        used.add("k_runs.csv")
+        r = runs.copy()
+        r["outcome"] = [_outcome(x) for x in r.to_dict("records")]
+        lb = r.get("moment_held_is_lower_bound", pd.Series(False, index=r.index)).map(_as_bool).fillna(False)
+        r["held"] = [("≥ " if b else "") + (f"{abs(float(m)):.1f}" if pd.notna(m) else "–")
+                     for m, b in zip(r["moment_held_Nm"], lb)]
+        r["saturated_groups"] = r.get("saturated_groups", pd.Series("", index=r.index)).fillna("").replace("", "none")
+        out.append(Table(r, f"K tests: one run per tested K and test ({len(r)} runs).",
+                         columns=tuple(c for c in _K_RUN_COLUMNS if c.key in r.columns), label="tab_k_runs",
+                         note="≥: the limit was never exceeded, the model holds at least the final moment; "
+                              "stopped (tracking_lost): the run ended once Δα_y exceeded the abort angle."))
+    iap = (sel or {}).get("iap_max_activation") or []
+    if iap:
+        t = pd.DataFrame([{"K_N_per_cm2": v["K_N_per_cm2"], "variant": "w/TA" if v["include_ta"] else "w/oTA",
+                           "groups": ", ".join(v.get("groups", [])),
+                           "excitation": (f"{v['excitation_at_max_iap']:.3f}" if v.get("cap_reached")
+                                          else "cap not reached"),
+                           "iap_full_mmHg": v.get("iap_at_full_excitation_mmHg")} for v in iap])
+        out.append(Table(t, "Abdominal excitation at which the IAP reaches its maximum in upright posture (Remus et "
+                            "al. 2023 Sect. 2.7), per K and model variant.",
+                         columns=(Column("K_N_per_cm2", "K", "N/cm²"), Column("variant", fmt="text"),
+                                  Column("groups", "Groups", fmt="text"),
+                                  Column("excitation", "Excitation at IAP max.", fmt="text"),
+                                  Column("iap_full_mmHg", "IAP at full excitation", "mmHg", fmt="fixed", digits=1)),
+                         label="tab_k_iap"))
+    p = _find(files, "k_tracking.png")
+    if p is not None:
+        used.add(p.name)
+        out.append(figure(p, "K tests: tracking error Δα_y over the force at T7 per K (extension and flexion); the "
+                             "dashed line is the limit of Eq. 4."))
+    return out
+
+
+def _rhythm_calibration_blocks(files: Mapping[str, Path], df: pd.DataFrame, cap: str, used: set[str]) -> list[Block]:
+    """The rhythm-calibration subsection: per rhythm (shares, RMS deviation, IDP agreement, selection), per run
+    (rhythm_runs.csv: deviation per level and tilt, L4/5 IDP change), the selection and the gaps."""
+    out: list[Block] = []
+    shares = [c for c in df.columns if c.startswith("share_") and c.endswith("_pct")]
+    cols = ((Column("rhythm", fmt="text"), Column("status", fmt="text"))
+            + tuple(Column(c, LEVEL_LABELS.get(c[6:-4], c[6:-4]), "%", fmt="fixed", digits=1) for c in shares)
+            + (Column("rms_deviation_pct", "RMS deviation", "%", fmt="fixed", digits=1),
+               Column("agrees_wilke_2001", "IDP agrees", fmt="text"), Column("selected", fmt="text")))
+    cols = tuple(c for c in cols if c.key in df.columns)
+    out.append(Table(df, cap, columns=cols if len(cols) >= 3 else (), label="tab_calibration_rhythm",
+                     note="Shares: the rotation contributions of the vertebral target frames (renormalised to 100 %); "
+                          "RMS deviation over the levels L2/3–L5/S1 and the three tilts; gap: percentages not "
+                          "sourced, not run." if len(cols) >= 3 else None))
+    runs = read_csv(_find(files, "rhythm_runs.csv"))
+    if runs is not None and len(runs):
+        used.add("rhythm_runs.csv")
+        r = runs.copy()
+        r["outcome"] = [_outcome(x) for x in r.to_dict("records")]
+        rc = [Column("rhythm", fmt="text"), Column("tilt_deg", "Tilt", "°", fmt="fixed", digits=0),
+              Column("outcome", fmt="text")]
+        for lv in _RHYTHM_RUN_LEVELS:
+            name = LEVEL_LABELS.get(lv, lv)
+            rc += [Column(f"target_{lv}_deg", f"{name} target", "°", fmt="fixed", digits=2),
+                   Column(f"ivr_{lv}_deg", f"{name} IVR", "°", fmt="fixed", digits=2)]
+        rc += [Column("rms_deviation_pct", "RMS dev.", "%", fmt="fixed", digits=1),
+               Column("idp_L45_change_MPa", "ΔIDP L4/5", "MPa", fmt="fixed", digits=3)]
+        out.append(Table(r, f"Rhythm tests: vertebral target-frame rotation and resulting intervertebral rotation "
+                            f"(IVR) per level, RMS deviation and the L4/5 IDP change from upright ({len(r)} runs).",
+                         columns=tuple(c for c in rc if c.key in r.columns), label="tab_rhythm_runs"))
+    sel = read_json(_find(files, "rhythm_selection.json"))
+    if sel is not None:
+        used.add("rhythm_selection.json")
+        out.append(Paragraph(
+            f"Selection rule: {sel.get('rule', '')}. Deviation: {sel.get('deviation_definition', '')}. Outcome: "
+            f"{sel['selected'] if sel.get('selected') is not None else 'nothing selected'} — {sel.get('reason', '')}."))
+        for g in sel.get("gaps", []):
+            out.append(Paragraph(f"{g['rhythm']}: not run, its percentages could not be sourced ({g['source']}).",
+                                 "small_bullet"))
+    p = _find(files, "rhythm.png")
+    if p is not None:
+        used.add(p.name)
+        out.append(figure(p, "Rhythm tests: RMS deviation between the vertebral target-frame rotations and the "
+                             "resulting intervertebral rotations per rhythm and tilt, and the L4/5 IDP change."))
+    return out
+
+
 def calibration_report(files: Mapping[str, Path], captions: Mapping[str, str] | None = None) -> StageReport:
     """Section "Calibrations" (Remus et al. 2023 Sect. 2.7, 2.8) from ``calibration_k.csv`` (the maximum
-    specific muscle tension K) and ``calibration_rhythm.csv`` (the lumbar segmental rotation contributions)
-    and any figures (PNG; captions by file name in ``captions``). A calibration whose table is absent is
-    shown as "not run"."""
+    specific muscle tension K; with ``k_runs.csv``, ``k_selection.json``, ``k_tracking.png``) and
+    ``calibration_rhythm.csv`` (the lumbar segmental rotation contributions; with ``rhythm_runs.csv``,
+    ``rhythm_selection.json``, ``rhythm.png``) and any further figures (PNG; captions by file name in
+    ``captions``). A calibration whose table is absent is shown as "not run"."""
     captions = dict(captions or {})
     blocks: list[Block] = []
     heads: list[str] = []
@@ -1306,12 +1436,10 @@ def calibration_report(files: Mapping[str, Path], captions: Mapping[str, str] | 
                               ("calibration_rhythm.csv", "Lumbar segmental rotation contributions", "2.8")):
         p = _find(files, name)
         df = read_csv(p)
-        sub: list[Block] = []
         if df is None:
             statuses.append(NOT_RUN)
-            sub.append(Paragraph(f"The calibration of Remus et al. (2023) Sect. {sect} has not been run in this workflow.",
-                                 "note"))
-            blocks.append(Section(title, tuple(sub), status=NOT_RUN))
+            blocks.append(Section(title, (Paragraph(f"The calibration of Remus et al. (2023) Sect. {sect} has not "
+                                                    f"been run in this workflow.", "note"),), status=NOT_RUN))
             continue
         used.add(p.name)
         statuses.append("done")
@@ -1328,7 +1456,12 @@ def calibration_report(files: Mapping[str, Path], captions: Mapping[str, str] | 
                     cap = f"{title}: K = {k} N/cm² selected ({len(df)} candidates{note})."
                     heads.append(f"Calibrated K = {k} N/cm²." if qualified else
                                  f"K calibration: no tested K qualifies (K = {k} N/cm² used, flagged).")
-        sub.append(_generic_table(df, cap, f"tab_{Path(name).stem}"))
+                elif "rhythm" in df.columns:
+                    r = str(pick["rhythm"].iloc[0])
+                    cap = f"{title}: rhythm {r} selected ({len(df)} rhythms, gaps included)."
+                    heads.append(f"Calibrated rhythm: {r}.")
+        sub = (_k_calibration_blocks(files, df, cap, used) if name == "calibration_k.csv"
+               else _rhythm_calibration_blocks(files, df, cap, used))
         blocks.append(Section(title, tuple(sub)))
     blocks += _extra_figures(files, used, captions)
     status = NOT_RUN if all(s == NOT_RUN for s in statuses) else None

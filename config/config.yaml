@@ -117,6 +117,7 @@ calibration:
       - {name: extension, thorax_deg: -10.0, force_N: 700.0}
       - {name: flexion, thorax_deg: 10.0, force_N: 870.0}
     tracking_limit_deg: 1.0             # delta_alpha_y limit (Eq. 4)
+    abort_deg: 5.0                      # stop a test once its tracking error exceeds this on the ramp (null: never)
     saturation: 0.999                   # excitation counted as fully activated
     rhythm: R5                          # vertebral targets of the K tests (data/rhythms.csv)
     idp_tie_tolerance_MPa: 0.0
@@ -139,8 +140,8 @@ load_cases:
   # workflow/schemas/load_cases.schema.yaml. Model: active_model; passive parts and solver: passive.
   cases: all
   variants: [TA, noTA]
-  specific_tension_N_per_cm2: null      # null: active_model.specific_tension_N_per_cm2
-  rhythm: R5                            # segmental rhythm of the vertebral targets (Sect. 2.8)
+  specific_tension_N_per_cm2: auto      # auto: the K calibration's choice; a number overrides; null: active_model
+  rhythm: auto                          # segmental rhythm of the vertebral targets (Sect. 2.8); auto: calibrate_rhythm
   step_tol_force_N: 0.01                # Newton tolerance of the implicit steps [N]
   procedure: {h_s: 0.01, h_min_s: 0.000625, max_iterations: 8, gravity_ramp_s: 0.1, settle_deg: 2.0,
               settle_up_s: 0.5, settle_down_s: 0.5, settle_hold_s: 0.5, posture_ramp_s: 1.0, posture_hold_s: 0.5,

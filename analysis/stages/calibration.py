@@ -146,7 +146,8 @@ class KRunner:
         targets, ctl = self.setup.controller(model, rhythm)
         force = thorax_force(model)
         rec = run_k_test(model, ws, ref, K, test, force, proc, ctl, self.setup.step_solver,
-                         progress=_progress(f"K = {K:g}, {test.name}"), targets=targets)
+                         progress=_progress(f"K = {K:g}, {test.name}"), targets=targets,
+                         abort_deg=None if self.cfg.get("abort_deg") is None else float(self.cfg["abort_deg"]))
         summary = rec.summary(float(self.cfg["tracking_limit_deg"]), float(self.cfg["saturation"]))
         steps = [{"K_N_per_cm2": K, "test": test.name, "time_s": r["time_s"] - ref.time, "phase": r["phase"],
                   "load_N": r["load_N"], "moment_L5S1_Nm": r.get("moment_L5S1_Nm", 0.0),

@@ -251,6 +251,20 @@ def moment_observer(centre) -> Callable:
     return observe
 
 
+def tracking_lost(load_start_s: float, t0: float, abort_rad: float) -> Callable:
+    """``stop`` of :func:`run_load_case` for a K test: once the load ramp has started (time from ``t0`` at or after
+    ``load_start_s``), a tracking error |α_y* − α_y| above ``abort_rad`` ends the run. The test has then failed
+    its criterion (limit < ``abort_rad``) and its held moment is known; the rest of the ramp adds nothing but
+    minutes of a collapsing posture."""
+    def stop(rows):
+        r = rows[-1]
+        if r["time_s"] - t0 >= load_start_s - 1e-9 and abs(r["thorax_error_rad"]) > abort_rad:
+            return ("tracking_lost", f"tracking error {math.degrees(abs(r['thorax_error_rad'])):.2f} deg > "
+                                     f"{math.degrees(abort_rad):g} deg at {r['load_N']:.0f} N")
+        return None
+    return stop
+
+
 def probe_observer(probe: RunProbe, *more: Callable) -> Callable:
     """``observe`` of :func:`run_load_case`: the per-step outputs of ``probe`` (IDPs at L3/4-L5/S1, IAP, muscle
     force sum; :meth:`RunProbe.step` on the step's own assembly) and those of further observers."""
@@ -279,14 +293,18 @@ def final_outputs(model, ws: Workspace, run: LoadCaseRecord) -> dict:
 
 def run_k_test(model, ws: Workspace, reference: State, K_N_per_cm2: float, test: KTest, force: ThoraxForce,
                procedure: Procedure, controller: TrackingController, opts: SolverOptions = SolverOptions(),
-               progress=None, targets: LumbarTargets = LumbarTargets()) -> KTestRecord:
-    """One K test on a model built with the specific tension K (module docstring)."""
+               progress=None, targets: LumbarTargets = LumbarTargets(), abort_deg: float | None = None
+               ) -> KTestRecord:
+    """One K test on a model built with the specific tension K (module docstring); ``abort_deg``: stop the run
+    once the tracking error exceeds it on the ramp (:func:`tracking_lost`; None: run to the end)."""
     spec = k_test_spec(test)
     centre = model.spine.disc_centre[L5S1]
     observe = probe_observer(RunProbe.at(model, ws, reference), moment_observer(centre))
     run = run_load_case(model, ws, reference, spec, procedure, controller, opts, progress, targets=targets,
                         observe=observe, schedule=k_test_schedule(test, procedure),
-                        load_builder=force.builder(spec.name, test.force_N))
+                        load_builder=force.builder(spec.name, test.force_N),
+                        stop=None if abort_deg is None else tracking_lost(procedure.load_start_s, float(reference.time),
+                                                                          math.radians(abort_deg)))
     rec = KTestRecord(float(K_N_per_cm2), test, run, tuple(model.exciters), float(reference.time))
     rec.final = final_outputs(model, ws, run)
     return rec

@@ -262,9 +262,10 @@ class EquilibriumDetector:
 # ------------------------------------------------------------------------------------------------- run
 @dataclass
 class LoadCaseRecord:
-    """Result of one load-case run: status "completed" (static state reached) or "failed" with ``reason``
+    """Result of one load-case run: status "completed" (static state reached), "failed" with ``reason``
     (``step_failed``: a step did not converge down to h_min; ``not_static``: no static state before the
-    maximum time); the per-step rows and excitations, the last converged state and wrap state."""
+    maximum time) or "stopped" (the caller's ``stop`` rule ended it; ``reason`` is the rule's); the per-step rows
+    and excitations, the last converged state and wrap state."""
 
     spec: LoadCaseSpec
     procedure: Procedure
@@ -315,7 +316,8 @@ def run_load_case(model, ws: Workspace, reference: State, spec: LoadCaseSpec, pr
                   controller: TrackingController, opts: SolverOptions = SolverOptions(), progress=None, *,
                   targets: LumbarTargets = LumbarTargets(), shoulder_ref: np.ndarray | None = None,
                   wrapping: Callable = update_wrapping, observe: Callable | None = None,
-                  schedule: TargetSchedule | None = None, load_builder: Callable | None = None) -> LoadCaseRecord:
+                  schedule: TargetSchedule | None = None, load_builder: Callable | None = None,
+                  stop: Callable | None = None) -> LoadCaseRecord:
     """One load case from the reference state (module docstring). ``model``: an
     :class:`sim.model.active.ActiveModel` (or any object with ``spine``, ``wrap0``, ``geometry0``, ``n_exciters``
     and a matching ``wrapping(model, kin, wrap) -> (wrap, geometry)``). ``controller.targets`` must be
@@ -329,14 +331,16 @@ def run_load_case(model, ws: Workspace, reference: State, spec: LoadCaseSpec, pr
     with the :class:`TargetSchedule` methods ``__call__`` and ``phase``, its times those of ``procedure``).
     ``load_builder(mb, kin) -> (LoadCase, world point, reference point)``: the external load placed when the load
     ramp starts (default: the vertical load of ``spec`` at the shoulder height, :func:`load_point`).
-    Never raises on a failed step."""
+    ``stop(rows) -> (reason, message) | None``: asked after every step (rows observed); a reason ends the run with
+    status "stopped" (e.g. a calibration test that has already failed its criterion). Never raises on a failed
+    step."""
     t_wall = time.perf_counter()
     m = model.spine
     mb = m.mb
     if controller.n_exciters != model.n_exciters:
         raise ValueError(f"load case {spec.name}: controller has {controller.n_exciters} exciters, the model "
                          f"{model.n_exciters}")
-    if spec.loaded and shoulder_ref is None:
+    if spec.loaded and shoulder_ref is None and load_builder is None:
         shoulder_ref = shoulder_point_ref(mb)
     sched = target_schedule(spec, procedure) if schedule is None else schedule
     det = EquilibriumDetector.from_procedure(procedure)
@@ -417,6 +421,11 @@ def run_load_case(model, ws: Workspace, reference: State, spec: LoadCaseSpec, pr
         rec.state, rec.wrap, rec.geometry, rec.load_case = st, wrap, geom, load
         if progress is not None:
             progress(st.time)
+        halt = stop(rec.rows) if stop is not None else None
+        if halt:
+            rec.status, (rec.reason, rec.message) = "stopped", halt
+            log.info("load case %s stopped at t = %.4g s: %s", spec.name, st.time, rec.message)
+            break
         if st.time - t_start >= procedure.schedule_end_s - 1e-9 and det.settled(rec.rows, t_start + procedure.schedule_end_s):
             rec.status = "completed"
             break

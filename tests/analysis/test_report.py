@@ -455,3 +455,31 @@ def test_k_calibration_headline_says_when_no_value_qualifies(tmp_path):
         "K calibration: no tested K qualifies (K = 100 N/cm² used, flagged).",)
     p.write_text("specific_tension_N_per_cm2,selected,qualifies\n46,False,False\n73,True,True\n")
     assert calibration_report({"calibration_k.csv": p}).headlines == ("Calibrated K = 73 N/cm².",)
+
+
+def test_calibration_section_tabulates_the_runs_the_selection_and_the_gaps(tmp_path):
+    """Per-run K table (outcome with reason, held moment marked as a bound when the limit was never exceeded),
+    the selection sentence from k_selection.json, the rhythm runs and every gap rhythm with its source."""
+    k = tmp_path / "calibration_k.csv"
+    k.write_text("specific_tension_N_per_cm2,selected,qualifies\n46,False,False\n100,True,True\n")
+    runs = tmp_path / "k_runs.csv"
+    pd.DataFrame({"K_N_per_cm2": [46, 100], "test": ["flexion", "flexion"], "status": ["stopped", "completed"],
+                  "reason": ["tracking_lost", ""], "load_final_N": [370.0, 870.0], "delta_alpha_max_deg": [5.4, 0.8],
+                  "moment_held_Nm": [38.3, 250.0], "moment_held_is_lower_bound": [False, True],
+                  "saturated_groups": ["IT_R", ""]}).to_csv(runs, index=False)
+    sel = tmp_path / "k_selection.json"
+    sel.write_text(json.dumps({"selected": 100.0, "reason": "the only qualifying value", "rule": "R",
+                               "tracking_limit_deg": 1.0, "saturation_excitation": 0.999}))
+    rh = tmp_path / "calibration_rhythm.csv"
+    rh.write_text("rhythm,selected,status,rms_deviation_pct\nR2,False,gap,\nR5,True,completed,12.5\n")
+    rsel = tmp_path / "rhythm_selection.json"
+    rsel.write_text(json.dumps({"selected": "R5", "reason": "smallest", "rule": "S", "deviation_definition": "D",
+                                "gaps": [{"rhythm": "R2", "source": "Wong et al. 2006"}]}))
+    rep = calibration_report(files_by_name([k, runs, sel, rh, rsel]))
+    kb, rb = [s.blocks for s in rep.section.blocks if isinstance(s, Section)]
+    tab = next(b for b in kb if isinstance(b, Table) and b.label == "tab_k_runs").data
+    assert list(tab["outcome"]) == ["stopped (tracking_lost)", "completed"]
+    assert list(tab["held"]) == ["38.3", "≥ 250.0"] and list(tab["saturated_groups"]) == ["IT_R", "none"]
+    assert any(isinstance(b, Paragraph) and "K = 100 N/cm² — the only qualifying value" in b.text for b in kb)
+    assert any(isinstance(b, Paragraph) and "R2: not run" in b.text and "Wong et al. 2006" in b.text for b in rb)
+    assert rep.headlines == ("Calibrated K = 100 N/cm².", "Calibrated rhythm: R5.")

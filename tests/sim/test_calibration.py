@@ -26,7 +26,8 @@ from sim.solver import newton as solver
 from sim.studies.calibration import (K_TESTS, KTest, KTestRecord, ThoraxForce, calibrated_choice, iap_max_activation,
                                      idp_trend_agrees, k_candidates, k_test_procedure, k_test_schedule, k_test_spec,
                                      load_moment, moment_at_limit, moment_observer, rhythm_candidates,
-                                     rhythm_test_procedure, run_k_test, run_rhythm_test, select_k, select_rhythm)
+                                     rhythm_test_procedure, run_k_test, run_rhythm_test, select_k, select_rhythm,
+                                     tracking_lost)
 from sim.studies.load_cases import Procedure, run_load_case
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -218,6 +219,36 @@ def test_plant_holds_a_force_that_turns_with_it_and_the_record_reports_it():
     assert loose["moment_held_Nm"] == pytest.approx(4.5) and loose["moment_held_is_lower_bound"]
     sat = rec.summary(limit_deg=45.0, saturation=1e-6)
     assert sat["saturated"] and not sat["passes"] and "agonist" in sat["saturated_groups"]
+
+
+def test_a_k_test_beyond_the_exciters_strength_stops_once_tracking_is_lost():
+    """200 N at 0.3 m (60 N m, flexing) against an antagonist of 10 N m: it saturates, the posture gives way and the
+    run stops at the first step on the ramp whose error exceeds the abort angle, with that step's error above it,
+    every earlier step below, and a held moment (at the 1° crossing) above the antagonist's strength (the spring helps) and below the full load."""
+    p = Plant()
+    spine = rotational_plant(p)
+    targets = LumbarTargets(thorax_body="B", centre=(0.0, 0.0, 0.0), vertebrae=())
+    ctl = TrackingController(targets.frames(spine.mb), 2, l2_weight=1e-3)
+    model = SimpleNamespace(spine=spine, wrap0=None, geometry0=None, n_exciters=2, exciters=("agonist", "antagonist"))
+    ws = solver.new_workspace(spine)
+    ref = solver.initial_state(spine)
+    test = KTest("flexion", math.radians(10.0), 200.0)
+    proc = k_test_procedure(Procedure(v_tol_m_s=1e-4, window_s=0.1, error_tol_rad=1e-5), posture_ramp_s=0.2,
+                            posture_hold_s=0.1, load_ramp_s=0.3, max_extra_s=2.0)
+    force = ThoraxForce((0.0, 0.0, 0.3), (1.0, 0.0, 0.0), "B")
+    abort = math.radians(5.0)
+    run = run_load_case(model, ws, ref, k_test_spec(test), proc, ctl, solver.SolverOptions(tol_force_N=1e-10),
+                        targets=targets, wrapping=lambda m, kin, w: (None, None),
+                        observe=moment_observer(np.zeros(3)), schedule=k_test_schedule(test, proc),
+                        load_builder=force.builder("K_flexion", test.force_N),
+                        stop=tracking_lost(proc.load_start_s, ref.time, abort))
+    assert run.status == "stopped" and run.reason == "tracking_lost" and "deg >" in run.message
+    errors = [abs(r["thorax_error_rad"]) for r in run.rows]
+    assert errors[-1] > abort and max(errors[:-1]) <= abort
+    assert run.rows[-1]["load_N"] < test.force_N and run.rows[-1]["phase"] == "load"
+    s = KTestRecord(100.0, test, run, model.exciters, ref.time).summary(limit_deg=1.0)
+    assert s["status"] == "stopped" and not s["passes"] and s["saturated"] and s["saturated_groups"] == "antagonist"
+    assert not s["moment_held_is_lower_bound"] and p.M1 < s["moment_held_Nm"] < 0.3 * test.force_N
 
 
 def test_moment_at_limit_interpolates_the_first_crossing_after_the_load_start():

@@ -49,6 +49,14 @@ properties:
         maximum: 10
         default: 1.0
         description: largest tracking error delta_alpha_y = |alpha_y* - alpha_y| of a qualifying K (Eq. 4)
+      abort_deg:
+        type: [number, "null"]
+        exclusiveMinimum: 0
+        maximum: 45
+        default: 5.0
+        description: >
+          a test whose tracking error exceeds this on the force ramp stops there (status stopped, reason
+          tracking_lost): it has failed the limit and its held moment is known; null runs every test to the end
       saturation:
         type: number
         exclusiveMinimum: 0.5
