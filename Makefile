@@ -15,7 +15,7 @@ export OPENBLAS_NUM_THREADS ?= 1
 # finds workflow/profiles/default by itself only when the Snakefile sits in workflow/; ours is at the top.
 SMK    := $(BIN)/snakemake --workflow-profile workflow/profiles/default
 
-.PHONY: report test test-slow test-config lint dryrun bench clean-venv
+.PHONY: report test test-slow test-config lint dryrun bench timing clean-venv
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -42,6 +42,10 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python -m sim.benchmarks.passive
 	$(BIN)/python -m sim.benchmarks.active
+
+# where the time of the last pipeline run went (per rule, from the Snakemake benchmark files)
+timing: $(STAMP)
+	$(BIN)/python -m analysis.pipeline_time benchmarks --cores $(CORES)
 
 clean-venv:
 	rm -rf $(VENV)
