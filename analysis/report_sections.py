@@ -1315,6 +1315,14 @@ _K_RUN_COLUMNS = (Column("K_N_per_cm2", "K", "N/cm²"), Column("test", fmt="text
 _RHYTHM_RUN_LEVELS = ("L23", "L34", "L45", "L51")
 
 
+def _used_figure(files: Mapping[str, Path], name: str, caption: str, used: set[str]) -> list[Figure]:
+    """:func:`_fig`, recording the file in ``used`` (not repeated among the extra figures)."""
+    out = _fig(files, name, caption)
+    if out:
+        used.add(name)
+    return out
+
+
 def _outcome(row) -> str:
     status, reason = str(row.get("status", "")), row.get("reason", "")
     reason = "" if reason is None or (isinstance(reason, float) and np.isnan(reason)) else str(reason)
@@ -1366,11 +1374,8 @@ def _k_calibration_blocks(files: Mapping[str, Path], df: pd.DataFrame, cap: str,
                                   Column("excitation", "Excitation at IAP max.", fmt="text"),
                                   Column("iap_full_mmHg", "IAP at full excitation", "mmHg", fmt="fixed", digits=1)),
                          label="tab_k_iap"))
-    p = _find(files, "k_tracking.png")
-    if p is not None:
-        used.add(p.name)
-        out.append(figure(p, "K tests: tracking error Δα_y over the force at T7 per K (extension and flexion); the "
-                             "dashed line is the limit of Eq. 4."))
+    out += _used_figure(files, "k_tracking.png", "K tests: tracking error Δα_y over the force at T7 per K (extension "
+                                                 "and flexion); the dashed line is the limit of Eq. 4.", used)
     return out
 
 
@@ -1413,11 +1418,9 @@ def _rhythm_calibration_blocks(files: Mapping[str, Path], df: pd.DataFrame, cap:
         for g in sel.get("gaps", []):
             out.append(Paragraph(f"{g['rhythm']}: not run, its percentages could not be sourced ({g['source']}).",
                                  "small_bullet"))
-    p = _find(files, "rhythm.png")
-    if p is not None:
-        used.add(p.name)
-        out.append(figure(p, "Rhythm tests: RMS deviation between the vertebral target-frame rotations and the "
-                             "resulting intervertebral rotations per rhythm and tilt, and the L4/5 IDP change."))
+    out += _used_figure(files, "rhythm.png", "Rhythm tests: RMS deviation between the vertebral target-frame rotations "
+                                             "and the resulting intervertebral rotations per rhythm and tilt, and the "
+                                             "L4/5 IDP change.", used)
     return out
 
 

@@ -178,10 +178,9 @@ def test_k_test_schedule_keeps_gravity_off_and_ramps_the_force_after_the_posture
     assert k_test_spec(K_TESTS[1]).load_N == 870.0
 
 
-def test_plant_holds_a_force_that_turns_with_it_and_the_record_reports_it():
-    """K test on the one-body plant (no gravity): the target goes to 10°, a force of 15 N along the body's x axis
-    at 0.3 m above its origin is ramped up; the static end balances k θ = M0 e0 − M1 e1 + 0.3 m x 15 N (the force
-    stays perpendicular to the lever), and the record's moment and tracking numbers agree with the rows."""
+def _plant_k_test(force_N: float, stop=None):
+    """A K test on the one-body plant (no gravity): target 0 -> 10°, then a force along the body's x axis at 0.3 m
+    above its origin ramped to ``force_N``; returns (plant, spine, workspace, reference, test, procedure, run)."""
     p = Plant()
     spine = rotational_plant(p)
     spine = SpineModel(spine.mb, (), spine.body_elements, spine.options, {}, {}, {}, {"L51": np.zeros(3)})
@@ -190,14 +189,23 @@ def test_plant_holds_a_force_that_turns_with_it_and_the_record_reports_it():
     model = SimpleNamespace(spine=spine, wrap0=None, geometry0=None, n_exciters=2, exciters=("agonist", "antagonist"))
     ws = solver.new_workspace(spine)
     ref = solver.initial_state(spine)
-    test = KTest("flexion", math.radians(10.0), 15.0)
+    test = KTest("flexion", math.radians(10.0), force_N)
     proc = k_test_procedure(Procedure(v_tol_m_s=1e-4, window_s=0.1, error_tol_rad=1e-5), posture_ramp_s=0.2,
                             posture_hold_s=0.1, load_ramp_s=0.3, max_extra_s=2.0)
     force = ThoraxForce((0.0, 0.0, 0.3), (1.0, 0.0, 0.0), "B")
     run = run_load_case(model, ws, ref, k_test_spec(test), proc, ctl, solver.SolverOptions(tol_force_N=1e-10),
-                        targets=targets, shoulder_ref=np.zeros(3),          # unused with a load builder
-                        wrapping=lambda m, kin, w: (None, None), observe=moment_observer(np.zeros(3)),
-                        schedule=k_test_schedule(test, proc), load_builder=force.builder("K_flexion", test.force_N))
+                        targets=targets, wrapping=lambda m, kin, w: (None, None),
+                        observe=moment_observer(np.zeros(3)), schedule=k_test_schedule(test, proc),
+                        load_builder=force.builder("K_flexion", test.force_N),
+                        stop=None if stop is None else stop(proc, ref))
+    return p, spine, ws, ref, test, proc, model, run
+
+
+def test_plant_holds_a_force_that_turns_with_it_and_the_record_reports_it():
+    """K test on the one-body plant (no gravity): the target goes to 10°, a force of 15 N along the body's x axis
+    at 0.3 m above its origin is ramped up; the static end balances k θ = M0 e0 − M1 e1 + 0.3 m x 15 N (the force
+    stays perpendicular to the lever), and the record's moment and tracking numbers agree with the rows."""
+    p, spine, ws, ref, test, proc, model, run = _plant_k_test(15.0)
     assert run.status == "completed", run.message
     assert all(r["gravity_scale"] == 0.0 for r in run.rows)
     kin = mbm.kinematics(spine.mb, ws.data, run.state.q)
@@ -225,23 +233,9 @@ def test_a_k_test_beyond_the_exciters_strength_stops_once_tracking_is_lost():
     """200 N at 0.3 m (60 N m, flexing) against an antagonist of 10 N m: it saturates, the posture gives way and the
     run stops at the first step on the ramp whose error exceeds the abort angle, with that step's error above it,
     every earlier step below, and a held moment (at the 1° crossing) above the antagonist's strength (the spring helps) and below the full load."""
-    p = Plant()
-    spine = rotational_plant(p)
-    targets = LumbarTargets(thorax_body="B", centre=(0.0, 0.0, 0.0), vertebrae=())
-    ctl = TrackingController(targets.frames(spine.mb), 2, l2_weight=1e-3)
-    model = SimpleNamespace(spine=spine, wrap0=None, geometry0=None, n_exciters=2, exciters=("agonist", "antagonist"))
-    ws = solver.new_workspace(spine)
-    ref = solver.initial_state(spine)
-    test = KTest("flexion", math.radians(10.0), 200.0)
-    proc = k_test_procedure(Procedure(v_tol_m_s=1e-4, window_s=0.1, error_tol_rad=1e-5), posture_ramp_s=0.2,
-                            posture_hold_s=0.1, load_ramp_s=0.3, max_extra_s=2.0)
-    force = ThoraxForce((0.0, 0.0, 0.3), (1.0, 0.0, 0.0), "B")
     abort = math.radians(5.0)
-    run = run_load_case(model, ws, ref, k_test_spec(test), proc, ctl, solver.SolverOptions(tol_force_N=1e-10),
-                        targets=targets, wrapping=lambda m, kin, w: (None, None),
-                        observe=moment_observer(np.zeros(3)), schedule=k_test_schedule(test, proc),
-                        load_builder=force.builder("K_flexion", test.force_N),
-                        stop=tracking_lost(proc.load_start_s, ref.time, abort))
+    p, spine, ws, ref, test, proc, model, run = _plant_k_test(
+        200.0, stop=lambda proc, ref: tracking_lost(proc.load_start_s, ref.time, abort))
     assert run.status == "stopped" and run.reason == "tracking_lost" and "deg >" in run.message
     errors = [abs(r["thorax_error_rad"]) for r in run.rows]
     assert errors[-1] > abort and max(errors[:-1]) <= abort
