@@ -1408,7 +1408,9 @@ def _rhythm_calibration_blocks(files: Mapping[str, Path], df: pd.DataFrame, cap:
                Column("idp_L45_change_MPa", "ΔIDP L4/5", "MPa", fmt="fixed", digits=3)]
         out.append(Table(r, f"Rhythm tests: vertebral target-frame rotation and resulting intervertebral rotation "
                             f"(IVR) per level, RMS deviation and the L4/5 IDP change from upright ({len(r)} runs).",
-                         columns=tuple(c for c in rc if c.key in r.columns), label="tab_rhythm_runs"))
+                         columns=tuple(c for c in rc if c.key in r.columns), label="tab_rhythm_runs",
+                         note="A run that did not reach a static state is evaluated at its last state and does not "
+                              "count for the selection."))
     sel = read_json(_find(files, "rhythm_selection.json"))
     if sel is not None:
         used.add("rhythm_selection.json")

@@ -488,14 +488,19 @@ class RhythmTestRecord:
     final: dict = field(default_factory=dict)           # final_outputs (rotations relative to the upright state)
 
     def summary(self) -> dict:
+        """One row: status, tracking error, per level the target-frame rotation, the intervertebral rotation and
+        the deviation, their RMS and the L4/5 IDP change. A run that did not complete is evaluated at its last
+        converged state (``evaluated_at`` = "last state"), so its numbers show how far it got; the selection
+        (:func:`rhythm_candidates`) uses completed runs only."""
         a = math.degrees(self.tilt_rad)
         rows = self.run.rows
-        done = self.run.status == "completed"
+        has = bool(self.final)
         out = {"rhythm": self.rhythm.name, "tilt_deg": a, "status": self.run.status, "reason": self.run.reason,
+               "evaluated_at": ("static state" if self.run.status == "completed" else "last state") if has else "",
                "steps": len(rows), "wall_s": self.run.wall_s,
                "delta_alpha_final_deg": math.degrees(abs(rows[-1]["thorax_error_rad"])) if rows else math.nan,
-               "thorax_flexion_deg": self.final.get("thorax_rotation_deg", [math.nan] * 3)[1] if done else math.nan}
-        rot = self.final.get("rotation_deg", {}) if done else {}
+               "thorax_flexion_deg": self.final.get("thorax_rotation_deg", [math.nan] * 3)[1] if has else math.nan}
+        rot = self.final.get("rotation_deg", {})
         dev = []
         for lv in EVALUATED_LEVELS:
             k = RHYTHM_LEVELS.index(lv)
@@ -505,7 +510,7 @@ class RhythmTestRecord:
             out[f"target_{lv}_deg"], out[f"ivr_{lv}_deg"], out[f"deviation_{lv}_pct"] = tgt, act, d
             dev.append(d)
         out["rms_deviation_pct"] = float(np.sqrt(np.mean(np.square(dev)))) if all(np.isfinite(dev)) else math.nan
-        fin = float(self.final.get("idp_MPa", {}).get("L45", math.nan)) if done else math.nan
+        fin = float(self.final.get("idp_MPa", {}).get("L45", math.nan))
         out["idp_L45_upright_MPa"], out["idp_L45_final_MPa"] = self.idp_L45_upright_MPa, fin
         out["idp_L45_change_MPa"] = fin - self.idp_L45_upright_MPa
         return out
@@ -576,8 +581,9 @@ def rhythm_candidates(summaries: Sequence[dict], order: Sequence[str], gaps: dic
                         "agrees": False, "note": "no sourced values: not run"})
             continue
         rows = [s for s in summaries if s["rhythm"] == name]
-        want = sorted(float(a) for a in (tilts_deg if tilts_deg is not None else [s["tilt_deg"] for s in rows]))
-        done = {float(s["tilt_deg"]): s for s in rows if s["status"] == "completed"}
+        # tilts matched to 1e-6 deg: a run's tilt is degrees(radians(configured tilt)), 14.999999999999998 for 15
+        want = sorted(round(float(a), 6) for a in (tilts_deg if tilts_deg is not None else [s["tilt_deg"] for s in rows]))
+        done = {round(float(s["tilt_deg"]), 6): s for s in rows if s["status"] == "completed"}
         complete = bool(want) and all(a in done for a in want)
         dev = [done[a][f"deviation_{lv}_pct"] for a in want if a in done for lv in EVALUATED_LEVELS]
         rms = float(np.sqrt(np.mean(np.square(dev)))) if complete and dev and np.all(np.isfinite(dev)) else math.nan

@@ -333,6 +333,11 @@ def test_rhythm_selection_smallest_agreeing_rms_ties_gaps_and_none():
     assert select_rhythm(rhythm_candidates(part, ["R5", "R1"], tilts_deg=[-10, 15, 30])).selected == "R1"
     empty = select_rhythm(rhythm_candidates(_rhythm_runs("R5", 1.0, status=("failed",) * 3), ["R5"]))
     assert empty.selected is None and not empty.qualified
+    # the runs' tilts come back through radians (14.999999999999998 for 15): still the configured tilts
+    rt = [dict(r, tilt_deg=math.degrees(math.radians(r["tilt_deg"]))) for r in _rhythm_runs("R5", 2.0)]
+    assert rt[1]["tilt_deg"] != 15.0
+    c = rhythm_candidates(rt, ["R5"], tilts_deg=[-10.0, 15.0, 30.0])[0]
+    assert c["status"] == "completed" and c["rms_deviation_pct"] == pytest.approx(2.0)
 
 
 def test_auto_reads_the_selection_and_an_explicit_value_overrides(tmp_path):
@@ -393,7 +398,8 @@ def test_real_model_short_k_test_and_iap_sweep(model, reference):
 def test_real_model_short_rhythm_test(model, reference):
     """A few controlled steps of a rhythm test (R1, +15°) through every phase of a shortened procedure: the upright
     state is the last one before the posture phase, its L4/5 IDP is recorded, the final outputs hold the
-    intervertebral rotations relative to it; the run is far too short to be static, so no deviation is scored."""
+    intervertebral rotations relative to it; the run is far too short to be static: it is evaluated at its last
+    state (deviations and RMS from the final rotations, marked so) and the selection does not take it."""
     ws = solver.new_workspace(model.spine)
     ctl = TrackingController(LumbarTargets().frames(model.spine.mb), model.n_exciters)
     base = Procedure(gravity_ramp_s=0.02, settle_up_s=0.01, settle_down_s=0.01, settle_hold_s=0.01, posture_ramp_s=0.02,
@@ -409,5 +415,11 @@ def test_real_model_short_rhythm_test(model, reference):
     assert rec.idp_L45_upright_MPa == upright_rows[-1]["idp_L45_MPa"] > 0
     assert set(rec.final["rotation_deg"]) >= {"L23", "L34", "L45", "L51"} and rec.final["idp_MPa"]["L45"] > 0
     s = rec.summary()
-    assert s["rhythm"] == "R1" and s["tilt_deg"] == pytest.approx(15.0) and math.isnan(s["rms_deviation_pct"])
+    assert s["rhythm"] == "R1" and s["tilt_deg"] == pytest.approx(15.0) and s["evaluated_at"] == "last state"
     assert s["target_L45_deg"] == pytest.approx(3.0)
+    dev = [(rec.final["rotation_deg"][lv] - 3.0) / 15.0 * 100.0 for lv in ("L23", "L34", "L45", "L51")]
+    assert s["deviation_L45_pct"] == pytest.approx(dev[2]) and s["rms_deviation_pct"] == pytest.approx(
+        math.sqrt(sum(d * d for d in dev) / 4))
+    assert s["idp_L45_change_MPa"] == pytest.approx(rec.final["idp_MPa"]["L45"] - rec.idp_L45_upright_MPa)
+    c = rhythm_candidates([s], ["R1"], tilts_deg=[15.0])[0]
+    assert c["status"] == "incomplete" and math.isnan(c["rms_deviation_pct"])

@@ -2,6 +2,9 @@
 # Package code: sim/{fe,bodies,forces,model,solver,studies,benchmarks}; stage functions in
 # analysis/stages/passive.py. Files, columns and units: docs/passive.md.
 
+from sim.model.spine import SPINE_CONFIG_KEYS
+from sim.solver.newton import CONFIG_KEYS as SOLVER_CONFIG_KEYS
+
 PASSIVE_DIR = "results/passive"
 PASSIVE_CFG = config["passive"]          # validated, defaults filled (workflow/schemas/passive.schema.yaml)
 PASSIVE_SDF = f"{PASSIVE_DIR}/sdf_grids"
@@ -15,9 +18,8 @@ PASSIVE_HAS_REFERENCE = Path(PASSIVE_REFERENCE).is_file()
 PASSIVE_FOLLOWER_PATH = f"{PASSIVE_DIR}/follower_path.csv"
 PASSIVE_FOLLOWER_INPUT = [PASSIVE_FOLLOWER_PATH] if PASSIVE_CFG["follower_path"] == "optimised" else []
 # the optimisation depends on the model, solver and follower-path keys only (not on the ROM cases, moments, ...)
-PASSIVE_FOLLOWER_KEYS = ("facet_variant", "contact_stiffness_Pa_per_m", "sdf_spacing_m", "sdf_margin_m", "kernels",
-                         "tol_force_N", "max_iterations", "load_steps", "min_step", "refactor_ratio", "factorisation",
-                         "follower_path_forces_N", "follower_path_bound_mm", "follower_path_regularisation_deg2_per_mm2")
+PASSIVE_FOLLOWER_KEYS = (SPINE_CONFIG_KEYS + SOLVER_CONFIG_KEYS
+                         + ("follower_path_forces_N", "follower_path_bound_mm", "follower_path_regularisation_deg2_per_mm2"))
 
 
 rule passive_sdf_grids:
