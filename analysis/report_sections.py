@@ -1307,12 +1307,29 @@ _K_RUN_COLUMNS = (Column("K_N_per_cm2", "K", "N/cm²"), Column("test", fmt="text
                   Column("delta_alpha_load_start_deg", "Δα_y at load start", "°", fmt="fixed", digits=2),
                   Column("delta_alpha_max_deg", "Δα_y max", "°", fmt="fixed", digits=2),
                   Column("held", "Moment held at limit", "N m", fmt="text"),
-                  Column("excitation_max", "Max. excitation", fmt="fixed", digits=2),
+                  Column("excitation_at_limit", "Max. excitation at limit", fmt="fixed", digits=2),
+                  Column("moment_at_saturation_Nm", "Moment at first saturation", "N m", fmt="fixed", digits=1),
                   Column("saturated_groups", "Saturated", fmt="text"),
-                  Column("idp_L45_MPa", "L4/5 IDP", "MPa", fmt="fixed", digits=3),
-                  Column("steps", "Steps", fmt="int"), Column("wall_s", "Wall", "s", fmt="fixed", digits=0))
+                  Column("idp_L45_MPa", "L4/5 IDP, last state", "MPa", fmt="fixed", digits=3))
 
 _RHYTHM_RUN_LEVELS = ("L23", "L34", "L45", "L51")
+
+
+def k_step_marks(steps: pd.DataFrame, limit_deg: float, saturation: float, path: Path | None = None) -> pd.DataFrame:
+    """Per K test (``k_steps.csv`` rows on the force ramp): the largest excitation at the first step whose Δα_y
+    exceeds ``limit_deg`` (``excitation_at_limit``: below 1, the controller's effort term, not the muscles'
+    strength, ended the tracking) and the moment about L5/S1 at the first step with an excitation at or above
+    ``saturation`` (``moment_at_saturation_Nm``: what the strongest-loaded group holds). NaN where the run never
+    got there."""
+    _require(steps, ["K_N_per_cm2", "test", "on_ramp", "delta_alpha_deg", "excitation_max", "moment_L5S1_Nm"], path)
+    rows = []
+    for (K, test), g in steps[steps["on_ramp"].map(_as_bool) == True].groupby(["K_N_per_cm2", "test"], sort=False):  # noqa: E712
+        over = g[g["delta_alpha_deg"] > limit_deg]
+        full = g[g["excitation_max"] >= saturation]
+        rows.append({"K_N_per_cm2": K, "test": test,
+                     "excitation_at_limit": float(over["excitation_max"].iloc[0]) if len(over) else np.nan,
+                     "moment_at_saturation_Nm": abs(float(full["moment_L5S1_Nm"].iloc[0])) if len(full) else np.nan})
+    return pd.DataFrame(rows, columns=["K_N_per_cm2", "test", "excitation_at_limit", "moment_at_saturation_Nm"])
 
 
 def _used_figure(files: Mapping[str, Path], name: str, caption: str, used: set[str]) -> list[Figure]:
@@ -1351,15 +1368,27 @@ def _k_calibration_blocks(files: Mapping[str, Path], df: pd.DataFrame, cap: str,
     if runs is not None and len(runs):
         used.add("k_runs.csv")
         r = runs.copy()
+        steps_path = _find(files, "k_steps.csv")
+        steps = read_csv(steps_path)
+        if steps is not None:
+            used.add("k_steps.csv")
+            limit = float((sel or {}).get("tracking_limit_deg", 1.0))
+            sat = float((sel or {}).get("saturation_excitation", 0.999))
+            marks = k_step_marks(steps, limit, sat, steps_path)
+            r = r.merge(marks, on=["K_N_per_cm2", "test"], how="left")
         r["outcome"] = [_outcome(x) for x in r.to_dict("records")]
         lb = r.get("moment_held_is_lower_bound", pd.Series(False, index=r.index)).map(_as_bool).fillna(False)
         r["held"] = [("≥ " if b else "") + (f"{abs(float(m)):.1f}" if pd.notna(m) else "–")
                      for m, b in zip(r["moment_held_Nm"], lb)]
-        r["saturated_groups"] = r.get("saturated_groups", pd.Series("", index=r.index)).fillna("").replace("", "none")
+        r["saturated_groups"] = (r.get("saturated_groups", pd.Series("", index=r.index)).fillna("").replace("", "none")
+                                 .str.replace(";", ", "))
         out.append(Table(r, f"K tests: one run per tested K and test ({len(r)} runs).",
                          columns=tuple(c for c in _K_RUN_COLUMNS if c.key in r.columns), label="tab_k_runs",
                          note="≥: the limit was never exceeded, the model holds at least the final moment; "
-                              "stopped (tracking_lost): the run ended once Δα_y exceeded the abort angle."))
+                              "stopped (tracking_lost): the run ended once Δα_y exceeded the abort angle. Max. "
+                              "excitation at limit: the largest excitation when Δα_y first exceeded the limit (below 1: "
+                              "the QP's effort term, not the muscles' strength, ended the tracking); moment at first "
+                              "saturation: the moment when a group first reached full excitation."))
     iap = (sel or {}).get("iap_max_activation") or []
     if iap:
         t = pd.DataFrame([{"K_N_per_cm2": v["K_N_per_cm2"], "variant": "w/TA" if v["include_ta"] else "w/oTA",

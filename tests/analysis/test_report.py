@@ -24,6 +24,7 @@ from analysis.figures.skeleton_views import FIGURE1_VIEWS, Surface, hex_boundary
 from analysis.report import (STUDY_STAGES, active_model_tables, build_document, build_report, file_listing,
                              stage_status, unsourced_parameters)
 from analysis.report_sections import (NOT_RUN, abdominal_report, active_report, calibration_report, files_by_name,
+                                      k_step_marks,
                                       load_case_report, passive_report, registration_report, spinebench_report)
 from preprocessing.core.errors import LSSInputError
 from preprocessing.muscles.muscle_set import GROUPS, SIDES
@@ -483,3 +484,16 @@ def test_calibration_section_tabulates_the_runs_the_selection_and_the_gaps(tmp_p
     assert any(isinstance(b, Paragraph) and "K = 100 N/cm² — the only qualifying value" in b.text for b in kb)
     assert any(isinstance(b, Paragraph) and "R2: not run" in b.text and "Wong et al. 2006" in b.text for b in rb)
     assert rep.headlines == ("Calibrated K = 100 N/cm².", "Calibrated rhythm: R5.")
+
+
+def test_k_step_marks_find_the_limit_crossing_and_the_first_saturation():
+    steps = pd.DataFrame({"K_N_per_cm2": [46] * 5 + [100] * 3, "test": ["flexion"] * 8,
+                          "on_ramp": [False, True, True, True, True, True, True, True],
+                          "delta_alpha_deg": [3.0, 0.5, 1.2, 2.0, 6.0, 0.2, 0.4, 0.6],
+                          "excitation_max": [0.1, 0.2, 0.3, 1.0, 1.0, 0.1, 0.2, 0.3],
+                          "moment_L5S1_Nm": [0.0, 10.0, 20.0, -30.0, 40.0, 5.0, 10.0, 15.0]})
+    m = k_step_marks(steps, 1.0, 0.999).set_index("K_N_per_cm2")
+    assert m.loc[46, "excitation_at_limit"] == 0.3 and m.loc[46, "moment_at_saturation_Nm"] == 30.0
+    assert np.isnan(m.loc[100, "excitation_at_limit"]) and np.isnan(m.loc[100, "moment_at_saturation_Nm"])
+    with pytest.raises(LSSInputError, match="missing column"):
+        k_step_marks(steps.drop(columns="on_ramp"), 1.0, 0.999, Path("k_steps.csv"))
