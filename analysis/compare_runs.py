@@ -24,7 +24,8 @@ import pandas as pd
 
 # Keys/columns that record run time or the machine, not results.
 VOLATILE_PARTS = ("seconds", "elapsed", "timestamp", "wall", "rss", "memory", "hostname")
-VOLATILE_NAMES = {"time", "time_s", "date", "host", "cpu_time", "python", "version", "source"}
+VOLATILE_NAMES = {"time", "time_s", "date", "host", "cpu_time", "python", "version", "source",
+                  "qp_s", "qp_s_total", "step_s", "step_s_mean"}      # the load cases' per-step timings
 
 
 def _volatile(name: str) -> bool:
