@@ -307,7 +307,11 @@ def rhythm_table(selection: dict, entries: dict) -> pd.DataFrame:
             row[f"idp_L45_change_{tilt}deg_MPa"] = v
         row.update({"note": c.get("note", ""), "source": e.source})
         rows.append(row)
-    return pd.DataFrame(rows)
+    df = pd.DataFrame(rows)
+    change = sorted((c for c in df.columns if c.startswith("idp_L45_change_")),
+                    key=lambda c: float(c[len("idp_L45_change_"):-len("deg_MPa")]))
+    rest = [c for c in df.columns if c not in change and c not in ("note", "source")]
+    return df[rest + change + [c for c in ("note", "source") if c in df.columns]]
 
 
 def write_rhythm_outputs(summaries: list, names: list, gaps: dict, entries: dict, tilts: list, K: float, cfg: dict,

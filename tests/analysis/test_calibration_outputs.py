@@ -75,8 +75,9 @@ def test_rhythm_outputs_list_the_gaps_and_select(tmp_path):
     out = {k: tmp_path / n for k, n in (("table", "calibration_rhythm.csv"), ("runs", "rhythm_runs.csv"),
                                          ("selection", "rhythm_selection.json"), ("figure", "rhythm.png"))}
     tilts = [-10.0, 15.0, 30.0]
-    summ = [_r_summary("R1", a, 5.0, c) for a, c in zip(tilts, (0.01, 0.2, 0.4))] + \
-           [_r_summary("R5", a, 2.0, c) for a, c in zip(tilts, (0.01, 0.2, 0.4))]
+    back = [math.degrees(math.radians(a)) for a in tilts]          # a run's tilt, as the stage records it
+    summ = [_r_summary("R1", a, 5.0, c) for a, c in zip(back, (0.01, 0.2, 0.4))] + \
+           [_r_summary("R5", a, 2.0, c) for a, c in zip(back, (0.01, 0.2, 0.4))]
     names = ["R1", "R2", "R5"]
     gaps = {"R2": entries["R2"].source}
     doc = write_rhythm_outputs(summ, names, gaps, entries, tilts, 73.0, {"rms_tie_tolerance_pct": 0.0}, out)
@@ -90,6 +91,9 @@ def test_rhythm_outputs_list_the_gaps_and_select(tmp_path):
     assert t.loc[t["status"] == "gap", "rhythm"].item() == "R2" and "not sourced" in t.loc[1, "source"]
     assert math.isclose(t.loc[t["rhythm"] == "R5", "share_L12_pct"].iloc[0], 23.4)
     assert t.loc[2, "idp_L45_change_+30deg_MPa"] == 0.4 and bool(t.loc[2, "agrees_wilke_2001"])
+    change = [c for c in t.columns if c.startswith("idp_L45_change_")]
+    assert change == ["idp_L45_change_-10deg_MPa", "idp_L45_change_+15deg_MPa", "idp_L45_change_+30deg_MPa"]
+    assert list(t.columns[-2:]) == ["note", "source"]
     assert not any(c.startswith("specific_tension") for c in t.columns)    # the report reads K only from the K table
     assert len(pd.read_csv(out["runs"])) == 6
     assert out["figure"].stat().st_size > 1000
