@@ -67,8 +67,8 @@ SECTION_ORDER: tuple[tuple[tuple[str, ...], SectionBuilder], ...] = (
     (("registration",), registration_report),
     (("abdominal",), abdominal_report),
     (("active_model",), active_report),
+    (("calibration_k", "calibration_rhythm"), calibration_report),     # the paper's order: Sect. 2.7-2.8, then 2.9
     (("load_cases",), load_case_report),
-    (("calibration_k", "calibration_rhythm"), calibration_report),
 )
 
 

@@ -203,6 +203,7 @@ def test_report_of_the_fixture_outputs(tmp_path):
               "Abdominal kinematics", "Active model", "Load cases", "Calibrations",
               "Deviations, unsourced parameters and gaps"):
         assert t in titles and t in text
+    assert titles.index("Calibrations") == titles.index("Load cases") - 1     # the paper's order (2.7-2.8, 2.9)
     # summary: page 2 only, with the failing verification check and the SpineBench counts of the files
     assert "Summary" in pages[1] and "What deviates" in pages[1] and "Gaps" in pages[1]
     assert "Summary" not in pages[2].split("\n")[0]
