@@ -6,8 +6,10 @@ from pathlib import Path
 import pytest
 import yaml
 
-from analysis.stages.passive import options_from_config, path_settings
+from analysis.stages.passive import FOLLOWER_CONFIG_KEYS, options_from_config, path_settings
 from preprocessing.core.errors import LSSInputError
+from sim.model.spine import SpineOptions
+from sim.solver.newton import SolverOptions
 from sim.studies.follower_path import path_table
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -30,3 +32,12 @@ def test_optimised_path_needs_and_reads_the_table(cfg, tmp_path):
     assert so2.follower_x_shift_mm == ()
     s = path_settings(cfg)
     assert s.forces_N == tuple(cfg["follower_path_forces_N"]) and s.bound_mm == cfg["follower_path_bound_mm"]
+
+
+def test_the_follower_rule_passes_every_key_its_stage_reads(cfg):
+    """Rule passive_follower_path hands its stage only FOLLOWER_CONFIG_KEYS (so that ROM settings do not rerun
+    it): the spine options, the solver options and the path settings must all build from that subset."""
+    sub = {k: cfg[k] for k in FOLLOWER_CONFIG_KEYS}
+    so, opts = SpineOptions.from_mapping(sub), SolverOptions.from_mapping(sub)     # as run_passive_follower_path
+    assert opts.refactor_rule == cfg["refactor_rule"] and so.facet_variant == cfg["facet_variant"]
+    assert path_settings(sub).bound_mm == cfg["follower_path_bound_mm"]

@@ -2,8 +2,7 @@
 # Package code: sim/{fe,bodies,forces,model,solver,studies,benchmarks}; stage functions in
 # analysis/stages/passive.py. Files, columns and units: docs/passive.md.
 
-from sim.model.spine import SPINE_CONFIG_KEYS
-from sim.solver.newton import CONFIG_KEYS as SOLVER_CONFIG_KEYS
+from analysis.stages.passive import FOLLOWER_CONFIG_KEYS
 
 PASSIVE_DIR = "results/passive"
 PASSIVE_CFG = config["passive"]          # validated, defaults filled (workflow/schemas/passive.schema.yaml)
@@ -18,8 +17,7 @@ PASSIVE_HAS_REFERENCE = Path(PASSIVE_REFERENCE).is_file()
 PASSIVE_FOLLOWER_PATH = f"{PASSIVE_DIR}/follower_path.csv"
 PASSIVE_FOLLOWER_INPUT = [PASSIVE_FOLLOWER_PATH] if PASSIVE_CFG["follower_path"] == "optimised" else []
 # the optimisation depends on the model, solver and follower-path keys only (not on the ROM cases, moments, ...)
-PASSIVE_FOLLOWER_KEYS = (SPINE_CONFIG_KEYS + SOLVER_CONFIG_KEYS
-                         + ("follower_path_forces_N", "follower_path_bound_mm", "follower_path_regularisation_deg2_per_mm2"))
+PASSIVE_FOLLOWER_KEYS = FOLLOWER_CONFIG_KEYS
 
 
 rule passive_sdf_grids:
