@@ -17,7 +17,7 @@ from preprocessing.core.errors import LSSInputError
 from sim.bodies.multibody import kinematics
 from sim.control.targets import LumbarTargets
 from sim.control.tracking import TrackingController
-from sim.forces.elements import Context, ElementResult
+from sim.forces.elements import InvertedElementError, Context, ElementResult
 from sim.model.spine import SpineModel
 from sim.solver import newton as solver
 from sim.studies.load_cases import (EquilibriumDetector, LoadCaseSpec, Procedure, read_load_cases, run_load_case,
@@ -220,6 +220,34 @@ def test_a_failing_step_is_retried_down_to_h_min_then_the_run_fails_with_the_las
     assert "h = 0.000625 s" in rec.message
     assert len(rec.rows) == len(rec.excitations) == len(calls) == 18
     assert np.all(np.isfinite(rec.state.q)) and np.all(np.isfinite(rec.state.V))
+
+
+@dataclass(frozen=True, eq=False)
+class InvertsAt:
+    """Raises InvertedElementError for every assembly at or after ``t_break`` (as a disc or facet element that
+    turns inside out at the controller's predictor would)."""
+
+    t_break: float
+    name: str = "inverts"
+
+    def evaluate(self, ctx: Context, tangent: bool = True) -> ElementResult:
+        if ctx.inputs.time >= self.t_break - 1e-12:
+            raise InvertedElementError("inverts", [0])
+        n = ctx.mb.n_bodies
+        return ElementResult(W=np.zeros(6 * n), Kbb=np.zeros((6 * n, 6 * n)) if tangent else None)
+
+
+def test_an_inverted_element_fails_the_step_like_a_failed_newton_solve():
+    """An inverted element met by the controller's response is a failed step (retried down to h_min, then the
+    run stops with its last converged state), not an exception that ends the stage."""
+    base = rotational_plant(Plant())
+    spine = SpineModel(base.mb, (), base.body_elements + (InvertsAt(0.155),), base.options, {}, {}, {}, {})
+    model, targets, ctl = _plant_case(spine)
+    rec = run_load_case(model, solver.new_workspace(spine), solver.initial_state(spine), LoadCaseSpec("P0", 0.0),
+                        _FAST, ctl, solver.SolverOptions(tol_force_N=1e-10), targets=targets,
+                        shoulder_ref=np.zeros(3), wrapping=lambda m, kin, w: (None, None))
+    assert rec.status == "failed" and rec.reason == "step_failed" and "inverts" in rec.message
+    assert rec.state.time < 0.155 and np.all(np.isfinite(rec.state.q))
 
 
 def test_a_run_that_never_settles_stops_as_not_static():
