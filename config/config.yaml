@@ -145,7 +145,7 @@ load_cases:
   step_tol_force_N: 0.01                # Newton tolerance of the implicit steps [N]
   procedure: {h_s: 0.01, h_min_s: 0.000625, max_iterations: 8, gravity_ramp_s: 0.1, settle_deg: 2.0,
               settle_up_s: 0.5, settle_down_s: 0.5, settle_hold_s: 0.5, posture_ramp_s: 1.0, posture_hold_s: 0.5,
-              load_ramp_s: 1.0, v_tol_m_s: 0.001, error_tol_deg: 0.01, window_s: 0.2, max_extra_s: 6.0}
+              load_ramp_s: 1.0, v_tol_m_s: 0.001, error_tol_deg: 0.01, window_s: 0.2, max_extra_s: 10.0}
   controller: {chase_time_s: 0.01, l2_weight: 0.667, damping_weight: 0.00003, damping_h2: false,
                thorax_weight: 1.0, vertebra_weight: 0.0666666667, response_solve: linear, response_factors: reuse}
 report:

@@ -125,7 +125,7 @@ class Procedure:
     v_tol_m_s: float = 1.0e-3          # equilibrium: max body-origin speed below this (choice)
     error_tol_rad: float = math.radians(0.01)   # equilibrium: thorax error change over the window (choice)
     window_s: float = 0.2              # equilibrium window (choice)
-    max_extra_s: float = 6.0           # stop as failed if not static this long after the schedule ends (choice)
+    max_extra_s: float = 10.0          # stop as failed if not static this long after the schedule ends (choice)
 
     def __post_init__(self):
         if not 0 < self.h <= 0.01:

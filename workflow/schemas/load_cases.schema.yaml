@@ -64,7 +64,7 @@ properties:
       v_tol_m_s: {type: number, exclusiveMinimum: 0, default: 0.001, description: "static: every body-origin speed below [m/s]"}
       error_tol_deg: {type: number, exclusiveMinimum: 0, default: 0.01, description: "static: thorax error change over the window below [deg]"}
       window_s: {type: number, exclusiveMinimum: 0, default: 0.2, description: "equilibrium window [s]"}
-      max_extra_s: {type: number, exclusiveMinimum: 0, default: 6.0, description: "failed if not static this long after the schedule [s]"}
+      max_extra_s: {type: number, exclusiveMinimum: 0, default: 10.0, description: "failed if not static this long after the schedule [s]"}
   controller:
     type: object
     additionalProperties: false
