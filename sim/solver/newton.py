@@ -1077,7 +1077,10 @@ def linear_response(model: SpineModel, ws: Workspace, state: State, load: LoadCa
     start = (_step_predictor(model, ws, state, load, end, dyn) if opts.step_predictor else None) or state
     start = start.replace(load_factor=float(end.load_factor), time=float(end.time))
     fresh = factors == "fresh" or ws.factors is None
-    asm = assemble(model, ws, start, load, end, tangent=fresh, dyn=dyn, derivatives=("excitations",))
+    try:
+        asm = assemble(model, ws, start, load, end, tangent=fresh, dyn=dyn, derivatives=("excitations",))
+    except InvertedElementError as exc:      # the predictor turned an element inside out: a failed step, as in newton
+        raise StepFailed(f"linear excitation response t={state.time:.6g} s: {exc} at the predictor", []) from None
     if not np.isfinite(asm.norm()):
         raise StepFailed(f"linear excitation response t={state.time:.6g} s: non-finite residual at the predictor",
                          [asm.norm()])

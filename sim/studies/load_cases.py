@@ -40,7 +40,7 @@ from sim.bodies.multibody import kinematics
 from sim.control.targets import AngleTrajectory, LumbarTargets, reference_poses
 from sim.control.tracking import (ControllerState, TrackingController, control_step, new_controller_state,
                                   tracking_errors)
-from sim.forces.elements import InvertedElementError, StepInputs
+from sim.forces.elements import StepInputs
 from sim.forces.loads import LoadCase, PointForce
 from sim.model.active import update_wrapping
 from sim.solver.newton import SolverOptions, State, StepFailed, Workspace, implicit_step, response_start
@@ -332,9 +332,8 @@ def run_load_case(model, ws: Workspace, reference: State, spec: LoadCaseSpec, pr
     ``load_builder(mb, kin) -> (LoadCase, world point, reference point)``: the external load placed when the load
     ramp starts (default: the vertical load of ``spec`` at the shoulder height, :func:`load_point`).
     ``stop(rows) -> (reason, message) | None``: asked after every step (rows observed); a reason ends the run with
-    status "stopped" (e.g. a calibration test that has already failed its criterion). A step whose controller
-    response or Newton solve meets an inverted element counts as failed (retried with h/2). Never raises on a
-    failed step."""
+    status "stopped" (e.g. a calibration test that has already failed its criterion). Never raises on a failed
+    step (an inverted element in the controller's response or the step is a failed step)."""
     t_wall = time.perf_counter()
     m = model.spine
     mb = m.mb
@@ -387,7 +386,7 @@ def run_load_case(model, ws: Workspace, reference: State, spec: LoadCaseSpec, pr
                                           max_iterations=procedure.max_iterations, max_cutbacks=0,
                                           start=response_start(m, ws, crec["response"], e))
                 done = (new, info, e, crec, theta, g, lam, poses, time.perf_counter() - ts)
-            except (StepFailed, InvertedElementError) as exc:   # inverted: e.g. at the response's predictor
+            except StepFailed as exc:
                 _restore(cs, saved)
                 if h / 2 < procedure.h_min * (1 - 1e-12):
                     rec.status, rec.reason = "failed", "step_failed"
