@@ -23,6 +23,7 @@ import pandas as pd
 from analysis.document import Block, Column, Figure, Paragraph, Section, Table, figure, format_number
 from analysis.load_case_comparison import LEVEL_LABELS
 from preprocessing.core.errors import LSSInputError
+from sim.studies.calibration import EVALUATED_LEVELS, SATURATION, TRACKING_LIMIT_DEG
 
 NOT_RUN = "not run"
 
@@ -1312,9 +1313,6 @@ _K_RUN_COLUMNS = (Column("K_N_per_cm2", "K", "N/cm²"), Column("test", fmt="text
                   Column("saturated_groups", "Saturated", fmt="text"),
                   Column("idp_L45_MPa", "L4/5 IDP, last state", "MPa", fmt="fixed", digits=3))
 
-_RHYTHM_RUN_LEVELS = ("L23", "L34", "L45", "L51")
-
-
 def k_step_marks(steps: pd.DataFrame, limit_deg: float, saturation: float, path: Path | None = None) -> pd.DataFrame:
     """Per K test (``k_steps.csv`` rows on the force ramp): the largest excitation at the first step whose Δα_y
     exceeds ``limit_deg`` (``excitation_at_limit``: below 1, the controller's effort term, not the muscles'
@@ -1372,8 +1370,8 @@ def _k_calibration_blocks(files: Mapping[str, Path], df: pd.DataFrame, cap: str,
         steps = read_csv(steps_path)
         if steps is not None:
             used.add("k_steps.csv")
-            limit = float((sel or {}).get("tracking_limit_deg", 1.0))
-            sat = float((sel or {}).get("saturation_excitation", 0.999))
+            limit = float((sel or {}).get("tracking_limit_deg", TRACKING_LIMIT_DEG))
+            sat = float((sel or {}).get("saturation_excitation", SATURATION))
             marks = k_step_marks(steps, limit, sat, steps_path)
             r = r.merge(marks, on=["K_N_per_cm2", "test"], how="left")
         r["outcome"] = [_outcome(x) for x in r.to_dict("records")]
@@ -1429,7 +1427,7 @@ def _rhythm_calibration_blocks(files: Mapping[str, Path], df: pd.DataFrame, cap:
         r["outcome"] = [_outcome(x) for x in r.to_dict("records")]
         rc = [Column("rhythm", fmt="text"), Column("tilt_deg", "Tilt", "°", fmt="fixed", digits=0),
               Column("outcome", fmt="text")]
-        for lv in _RHYTHM_RUN_LEVELS:
+        for lv in EVALUATED_LEVELS:
             name = LEVEL_LABELS.get(lv, lv)
             rc += [Column(f"target_{lv}_deg", f"{name} target", "°", fmt="fixed", digits=2),
                    Column(f"ivr_{lv}_deg", f"{name} IVR", "°", fmt="fixed", digits=2)]

@@ -21,8 +21,7 @@ from sim.benchmarks.passive import run as run_benchmark
 from sim.forces.elements import StepInputs
 from sim.forces.loads import LoadCase, moment_in_load_frame
 from sim.model.outputs import write_vtus
-from sim.model.spine import SPINE_CONFIG_KEYS, SpineOptions, build_spine_model
-from sim.solver.newton import CONFIG_KEYS as SOLVER_CONFIG_KEYS
+from sim.model.spine import SpineOptions, build_spine_model
 from sim.solver.newton import SolverOptions, assemble, new_workspace, reference_state, solve_static
 from sim.studies.checks import compression_check, follower_idp, segment_moment_checks, verification_table
 from sim.studies.follower_path import (PathOptimisation, optimise_follower_path, path_table, read_follower_shift,
@@ -51,12 +50,6 @@ def options_from_config(cfg: dict, sdf_grids: str | Path | None = None,
                                 "of rule passive_follower_path was given", expected="results/passive/follower_path.csv")
         so = dataclasses.replace(so, follower_x_shift_mm=read_follower_shift(follower_path))
     return so, SolverOptions.from_mapping(cfg)
-
-
-#: the ``passive:`` keys rule passive_follower_path passes (and reruns on): the model, the static solver and the
-#: path optimisation, not the ROM cases or moments
-FOLLOWER_CONFIG_KEYS = SPINE_CONFIG_KEYS + SOLVER_CONFIG_KEYS + (
-    "follower_path_forces_N", "follower_path_bound_mm", "follower_path_regularisation_deg2_per_mm2")
 
 
 def path_settings(cfg: dict) -> PathOptimisation:

@@ -50,12 +50,18 @@ from sim.bodies.multibody import kinematics
 from sim.forces.elements import StepInputs
 from sim.forces.loads import LoadCase
 from sim.model.outputs import relative_rotations, segment_frames
-from sim.model.spine import (FOLLOWER_POINTS_MM, LEVEL_BODIES, LEVELS, VERTEBRAE, SpineOptions, build_spine_model,
-                             follower_points_mm, with_follower_shift)
+from sim.model.spine import (FOLLOWER_POINTS_MM, LEVEL_BODIES, LEVELS, SPINE_CONFIG_KEYS, VERTEBRAE, SpineOptions,
+                             build_spine_model, follower_points_mm, with_follower_shift)
+from sim.solver.newton import CONFIG_KEYS as SOLVER_CONFIG_KEYS
 from sim.solver.newton import (SolverOptions, State, assemble, factorise, new_workspace, reference_state,
                                solve_rigid, solve_static)
 
 log = logging.getLogger(__name__)
+
+#: the ``passive:`` keys the optimisation depends on (rule passive_follower_path passes and reruns on these only):
+#: the model, the static solver and the path settings, not the ROM cases or moments
+FOLLOWER_CONFIG_KEYS = SPINE_CONFIG_KEYS + SOLVER_CONFIG_KEYS + (
+    "follower_path_forces_N", "follower_path_bound_mm", "follower_path_regularisation_deg2_per_mm2")
 
 PATH_COLUMNS = ("vertebra", "x_lssbase_mm", "y_mm", "z_mm", "shift_mm", "x_optimised_mm")
 ROTATION_COLUMNS = ("path", "follower_N", "level", "flexion_deg", "lateral_bending_deg", "axial_rotation_deg",

@@ -6,11 +6,11 @@ from pathlib import Path
 import pytest
 import yaml
 
-from analysis.stages.passive import FOLLOWER_CONFIG_KEYS, options_from_config, path_settings
+from analysis.stages.passive import options_from_config, path_settings
 from preprocessing.core.errors import LSSInputError
 from sim.model.spine import SpineOptions
 from sim.solver.newton import SolverOptions
-from sim.studies.follower_path import path_table
+from sim.studies.follower_path import FOLLOWER_CONFIG_KEYS, path_table
 
 ROOT = Path(__file__).resolve().parents[2]
 

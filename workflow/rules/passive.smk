@@ -2,7 +2,7 @@
 # Package code: sim/{fe,bodies,forces,model,solver,studies,benchmarks}; stage functions in
 # analysis/stages/passive.py. Files, columns and units: docs/passive.md.
 
-from analysis.stages.passive import FOLLOWER_CONFIG_KEYS
+from sim.studies.follower_path import FOLLOWER_CONFIG_KEYS
 
 PASSIVE_DIR = "results/passive"
 PASSIVE_CFG = config["passive"]          # validated, defaults filled (workflow/schemas/passive.schema.yaml)
@@ -16,8 +16,6 @@ PASSIVE_HAS_REFERENCE = Path(PASSIVE_REFERENCE).is_file()
 # the LSSBase.java particles and needs no table.
 PASSIVE_FOLLOWER_PATH = f"{PASSIVE_DIR}/follower_path.csv"
 PASSIVE_FOLLOWER_INPUT = [PASSIVE_FOLLOWER_PATH] if PASSIVE_CFG["follower_path"] == "optimised" else []
-# the optimisation depends on the model, solver and follower-path keys only (not on the ROM cases, moments, ...)
-PASSIVE_FOLLOWER_KEYS = FOLLOWER_CONFIG_KEYS
 
 
 rule passive_sdf_grids:
@@ -52,7 +50,7 @@ rule passive_follower_path:
         rotations=f"{PASSIVE_DIR}/follower_path_rotations.csv",
         record=f"{PASSIVE_DIR}/follower_path.json",
     params:
-        cfg={k: PASSIVE_CFG[k] for k in PASSIVE_FOLLOWER_KEYS},
+        cfg={k: PASSIVE_CFG[k] for k in FOLLOWER_CONFIG_KEYS},   # the keys the optimisation depends on
     log:
         "logs/passive/passive_follower_path.log",
     benchmark:
